@@ -1,0 +1,400 @@
+"""The one receive dispatcher: a single reader thread that routes puck frames to their waiters.
+
+Pucks never send to a node id; every puck frame goes to a feedback group, so a reply is named
+by the pair ``(source node, group)`` — its *key*. A caller says which keys it expects before
+it sends (:meth:`Dispatcher.expect`), sends, and waits for all of them with one deadline
+(:meth:`Waiter.wait`). :meth:`Dispatcher.request` does the three in one call.
+
+* Frames nobody waits for (late replies, the safety board's 0x540 broadcasts, foreign traffic)
+  are counted in :attr:`Dispatcher.unsolicited`, never queued: nothing grows without bound.
+* A waiter keeps at most ``depth`` frames per key; more are counted in
+  :attr:`Dispatcher.overflowed` (the oldest is dropped).
+* CAN error frames become :class:`~wamctl.bus.events.BusEvent` objects in
+  :attr:`Dispatcher.events` (bounded); bus-off makes the next send and every pending wait raise
+  :class:`~wamctl.errors.BusOffError` until a RESTARTED event arrives.
+* If the reader thread dies (server gone, socket closed), every pending wait and every later
+  call raises :class:`~wamctl.errors.BusError`, with the transport's exception chained. It never
+  dies silently and never leaves a caller hanging.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import Counter, deque
+from collections.abc import Callable, Iterable, Mapping
+
+import can
+
+from wamctl.bus.events import BusEvent, BusEventKind, decode_error_frame
+from wamctl.errors import BusError, BusOffError, PuckTimeoutError
+from wamctl.puck.ids import FROM_MASK, GROUP_FLAG, NODE_ID_MASK
+
+__all__ = ["Dispatcher", "Key", "Waiter"]
+
+Key = tuple[int, int]
+"""``(source node id, feedback group)`` of a puck frame."""
+
+Match = Callable[[can.Message], bool]
+
+
+def _key_of(msg: can.Message) -> Key | None:
+    aid = msg.arbitration_id
+    if msg.is_extended_id or msg.is_remote_frame or not aid & GROUP_FLAG or aid > 0x7FF:
+        return None
+    src = (aid & FROM_MASK) >> 5
+    if src == 0:  # a host frame (ours echoed, or another host's): the host filter drops these
+        return None
+    return src, aid & NODE_ID_MASK
+
+
+class Waiter:
+    """Frames expected on a set of keys, collected until a deadline.
+
+    Created by :meth:`Dispatcher.expect`; do not build one directly.
+    """
+
+    __slots__ = ("_dispatcher", "_done", "_match", "depth", "frames", "needed", "outstanding")
+
+    def __init__(self, dispatcher: Dispatcher, needed: dict[Key, int], match: Match | None, depth: int):
+        self._dispatcher = dispatcher
+        self.needed = needed
+        self.frames: dict[Key, list[can.Message]] = {k: [] for k in needed}
+        self.outstanding = sum(needed.values())
+        self._match = match
+        self._done = threading.Event()
+        self.depth = depth
+        if self.outstanding == 0:
+            self._done.set()
+
+    # called by the reader thread with the dispatcher lock held
+    def _offer(self, key: Key, msg: can.Message) -> bool:
+        if self._match is not None and not self._match(msg):
+            return False
+        got = self.frames[key]
+        if len(got) >= max(self.depth, self.needed[key]):
+            del got[0]
+            self._dispatcher.overflowed[key] += 1
+        got.append(msg)
+        if len(got) <= self.needed[key]:
+            self.outstanding -= 1
+            if self.outstanding == 0:
+                self._done.set()
+        return True
+
+    def wait(self, timeout: float, *, partial: bool = False) -> dict[Key, list[can.Message]]:
+        """Wait until every expected frame has arrived or ``timeout`` seconds have passed.
+
+        Parameters
+        ----------
+        timeout : float
+            Seconds from now.
+        partial : bool
+            Return what arrived instead of raising when frames are missing.
+
+        Returns
+        -------
+        dict
+            key → frames received on it (in arrival order).
+
+        Raises
+        ------
+        PuckTimeoutError
+            If frames are missing and ``partial`` is false; ``exc.missing`` lists their keys
+            and ``exc.received`` holds what did arrive.
+        BusError
+            If the reader thread died or the dispatcher was closed while waiting.
+        BusOffError
+            If the controller went bus-off while waiting.
+        """
+        d = self._dispatcher
+        try:
+            if not self._done.wait(timeout):
+                d._check()
+            else:
+                d._check()
+        finally:
+            d._release(self)
+        if self.outstanding and not partial:
+            missing = [k for k, n in self.needed.items() if len(self.frames[k]) < n]
+            pucks = sorted({k[0] for k in missing})
+            exc = PuckTimeoutError(
+                f"no reply within {timeout * 1e3:.1f} ms from puck(s) {pucks} "
+                f"(expected on (source, group) {missing})",
+                puck=pucks[0] if len(pucks) == 1 else None,
+            )
+            exc.missing = missing  # type: ignore[attr-defined]
+            exc.received = self.frames  # type: ignore[attr-defined]
+            raise exc
+        return self.frames
+
+    def cancel(self) -> None:
+        """Stop collecting (the frames already received stay in :attr:`frames`)."""
+        self._dispatcher._release(self)
+
+
+class Dispatcher:
+    """Owns the bus's receive side: one reader thread, frames routed by (source, group).
+
+    Parameters
+    ----------
+    bus : can.BusABC
+        An open bus; the dispatcher is its only reader. It does not close the bus unless
+        ``own_bus`` is true.
+    depth : int
+        Frames kept per key per waiter before the oldest is dropped.
+    event_depth : int
+        Bus events kept.
+    poll : float
+        Reader thread's receive timeout in seconds (how fast :meth:`close` returns).
+    own_bus : bool
+        Shut the bus down in :meth:`close`.
+    """
+
+    def __init__(
+        self,
+        bus: can.BusABC,
+        *,
+        depth: int = 16,
+        event_depth: int = 256,
+        poll: float = 0.05,
+        own_bus: bool = False,
+        name: str = "wamctl-rx",
+    ):
+        self.bus = bus
+        self.depth = depth
+        self._poll = poll
+        self._own_bus = own_bus
+        self._lock = threading.Lock()
+        self._waiters: dict[Key, list[Waiter]] = {}
+        self._error: BaseException | None = None
+        self._closed = False
+        self._stop = threading.Event()
+        self.bus_off = False
+        self.unsolicited: Counter[Key | str] = Counter()
+        self.overflowed: Counter[Key] = Counter()
+        self.frames_received = 0
+        self.events: deque[BusEvent] = deque(maxlen=event_depth)
+        self._event_listeners: list[Callable[[BusEvent], None]] = []
+        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
+        self._thread.start()
+
+    # ------------------------------------------------------------------ reader thread
+
+    def _run(self) -> None:
+        bus = self.bus
+        poll = self._poll
+        while not self._stop.is_set():
+            try:
+                msg = bus.recv(timeout=poll)
+            except BaseException as exc:
+                if self._stop.is_set():
+                    return
+                with self._lock:
+                    self._error = exc
+                    waiters = [w for ws in self._waiters.values() for w in ws]
+                for w in waiters:
+                    w._done.set()
+                return
+            if msg is None:
+                continue
+            self._route(msg)
+
+    def _route(self, msg: can.Message) -> None:
+        self.frames_received += 1
+        if msg.is_error_frame:
+            self._on_error_frame(msg)
+            return
+        key = _key_of(msg)
+        if key is None:
+            self.unsolicited["foreign"] += 1
+            return
+        with self._lock:
+            waiters = self._waiters.get(key)
+            taken = False
+            if waiters:
+                for w in waiters:
+                    taken = w._offer(key, msg) or taken
+            if not taken:
+                self.unsolicited[key] += 1
+
+    def _on_error_frame(self, msg: can.Message) -> None:
+        events = decode_error_frame(msg)
+        wake = False
+        with self._lock:
+            for ev in events:
+                self.events.append(ev)
+                if ev.kind is BusEventKind.BUS_OFF:
+                    self.bus_off = True
+                    wake = True
+                elif ev.kind is BusEventKind.RESTARTED:
+                    self.bus_off = False
+            waiters = [w for ws in self._waiters.values() for w in ws] if wake else []
+            listeners = list(self._event_listeners)
+        for w in waiters:
+            w._done.set()
+        for ev in events:
+            for fn in listeners:
+                fn(ev)
+
+    # ------------------------------------------------------------------ caller side
+
+    def _check(self) -> None:
+        if self._error is not None:
+            exc = self._error
+            raise BusError(f"bus receive thread died: {type(exc).__name__}: {exc}") from exc
+        if self._closed:
+            raise BusError("dispatcher is closed")
+        if self.bus_off:
+            raise BusOffError("CAN controller is bus-off (restart the interface to recover)")
+
+    def _release(self, waiter: Waiter) -> None:
+        with self._lock:
+            for key in waiter.needed:
+                ws = self._waiters.get(key)
+                if ws and waiter in ws:
+                    ws.remove(waiter)
+                    if not ws:
+                        del self._waiters[key]
+
+    def on_event(self, callback: Callable[[BusEvent], None]) -> None:
+        """Call ``callback(event)`` from the reader thread for every bus event."""
+        with self._lock:
+            self._event_listeners.append(callback)
+
+    def expect(
+        self,
+        keys: Iterable[Key] | Mapping[Key, int],
+        *,
+        match: Match | None = None,
+        depth: int | None = None,
+    ) -> Waiter:
+        """Start collecting frames on ``keys`` (before sending what they answer).
+
+        Parameters
+        ----------
+        keys : iterable of (src, group), or mapping key → number of frames
+            What to wait for; a plain iterable expects one frame per key.
+        match : callable, optional
+            Frames for which ``match(msg)`` is false are not taken (e.g. a reply to another
+            property on the same key); they count as unsolicited if nobody else takes them.
+        """
+        self._check()
+        needed = dict(keys) if isinstance(keys, Mapping) else {k: 1 for k in keys}
+        w = Waiter(self, needed, match, self.depth if depth is None else depth)
+        with self._lock:
+            for key in needed:
+                self._waiters.setdefault(key, []).append(w)
+        return w
+
+    def send(self, msg: can.Message, timeout: float | None = 0.1) -> None:
+        """Send one frame.
+
+        Raises
+        ------
+        BusOffError
+            While the controller is bus-off.
+        BusError
+            If the transport refuses the frame (buffer full, socket closed, server gone).
+        """
+        self._check()
+        try:
+            self.bus.send(msg, timeout=timeout)
+        except (can.CanError, OSError) as exc:
+            raise BusError(f"send of {msg.arbitration_id:#05x} failed: {exc}") from exc
+        except Exception as exc:  # python-can-remote: WebsocketClosed and friends
+            raise BusError(f"send of {msg.arbitration_id:#05x} failed: {type(exc).__name__}: {exc}") from exc
+
+    def request(
+        self,
+        msg: can.Message,
+        expect: Iterable[Key],
+        timeout: float = 1.0,
+        *,
+        match: Match | None = None,
+        partial: bool = False,
+    ) -> dict[Key, can.Message]:
+        """Send ``msg`` and wait for one frame on each expected key, with one deadline.
+
+        Returns
+        -------
+        dict
+            key → the first frame that arrived on it (missing keys absent when ``partial``).
+
+        Raises
+        ------
+        PuckTimeoutError, BusError
+            As :meth:`Waiter.wait`.
+        """
+        waiter = self.expect(expect, match=match)
+        try:
+            self.send(msg)
+        except BaseException:
+            waiter.cancel()
+            raise
+        frames = waiter.wait(timeout, partial=partial)
+        return {k: v[0] for k, v in frames.items() if v}
+
+    def request_frames(
+        self,
+        msgs: can.Message | Iterable[can.Message],
+        expect: Mapping[Key, int],
+        timeout: float = 1.0,
+        *,
+        match: Match | None = None,
+        partial: bool = False,
+    ) -> dict[Key, list[can.Message]]:
+        """Send one or more frames, then wait for ``expect[key]`` frames on each key."""
+        waiter = self.expect(expect, match=match)
+        try:
+            for m in [msgs] if isinstance(msgs, can.Message) else msgs:
+                self.send(m)
+        except BaseException:
+            waiter.cancel()
+            raise
+        return waiter.wait(timeout, partial=partial)
+
+    @property
+    def alive(self) -> bool:
+        """Whether the reader thread runs and has not failed."""
+        return self._thread.is_alive() and self._error is None and not self._closed
+
+    def stats(self) -> dict[str, object]:
+        """Counters for diagnostics (JSON-friendly)."""
+        with self._lock:
+            return {
+                "frames_received": self.frames_received,
+                "unsolicited": sum(self.unsolicited.values()),
+                "overflowed": sum(self.overflowed.values()),
+                "events": [e.kind.value for e in self.events],
+                "bus_off": self.bus_off,
+                "alive": self.alive,
+            }
+
+    def close(self) -> None:
+        """Stop the reader thread (and shut the bus down if the dispatcher owns it)."""
+        if self._closed:
+            return
+        self._stop.set()
+        self._thread.join(timeout=max(1.0, 4 * self._poll))
+        with self._lock:
+            self._closed = True
+            waiters = [w for ws in self._waiters.values() for w in ws]
+        for w in waiters:
+            w._done.set()
+        if self._own_bus:
+            try:
+                self.bus.shutdown()
+            except Exception:  # a dead remote server makes shutdown raise OSError; nothing to save
+                pass
+
+    def __enter__(self) -> Dispatcher:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def wait_idle(self, seconds: float) -> None:
+        """Sleep ``seconds`` while still surfacing a dead reader (helper for pauses in sequences)."""
+        time.sleep(seconds)
+        self._check()
