@@ -2,13 +2,14 @@
 
 from wamctl.bus.dispatcher import Dispatcher, Key, Waiter
 from wamctl.bus.events import BusEvent, BusEventKind, decode_error_frame, make_error_frame
-from wamctl.bus.transport import BusSpec, open_bus, parse_bus_spec
+from wamctl.bus.transport import BusSpec, close_bus, open_bus, parse_bus_spec
 
 __all__ = [
     "BusEvent",
     "BusEventKind",
     "BusSpec",
     "Dispatcher",
+    "close_bus",
     "Key",
     "Waiter",
     "decode_error_frame",

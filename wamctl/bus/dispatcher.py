@@ -26,6 +26,7 @@ from collections.abc import Callable, Iterable, Mapping
 
 import can
 
+from wamctl.bus.transport import close_bus
 from wamctl.bus.events import BusEvent, BusEventKind, decode_error_frame
 from wamctl.errors import BusError, BusOffError, PuckTimeoutError
 from wamctl.puck.ids import FROM_MASK, GROUP_FLAG, NODE_ID_MASK
@@ -383,10 +384,7 @@ class Dispatcher:
         for w in waiters:
             w._done.set()
         if self._own_bus:
-            try:
-                self.bus.shutdown()
-            except Exception:  # a dead remote server makes shutdown raise OSError; nothing to save
-                pass
+            close_bus(self.bus)
 
     def __enter__(self) -> Dispatcher:
         return self

@@ -22,7 +22,7 @@ import can
 
 from wamctl.errors import BusError, ConfigurationError
 
-__all__ = ["BusSpec", "open_bus", "parse_bus_spec"]
+__all__ = ["BusSpec", "close_bus", "open_bus", "parse_bus_spec"]
 
 _KINDS = ("virtual", "socketcan", "remote")
 
@@ -112,3 +112,15 @@ def open_bus(spec: str | BusSpec, *, allow_non_loopback: bool = False, **kwargs)
         raise BusError(f"cannot open bus {parsed}: {exc}") from exc
     except Exception as exc:  # python-can-remote raises its own types (WebsocketClosed, ...)
         raise BusError(f"cannot open bus {parsed}: {type(exc).__name__}: {exc}") from exc
+
+
+def close_bus(bus: can.BusABC) -> None:
+    """Shut a bus down, even one whose transport already died.
+
+    python-can-remote's ``shutdown`` raises ``OSError`` once the server is gone, and would
+    raise again from ``__del__``; this marks the bus shut down either way.
+    """
+    try:
+        bus.shutdown()
+    except Exception:  # the transport is already gone: nothing left to flush or close
+        can.BusABC.shutdown(bus)

@@ -19,7 +19,7 @@ from typing import Any
 
 import can
 
-from wamctl.bus import Dispatcher, open_bus
+from wamctl.bus import Dispatcher, close_bus, open_bus
 
 __all__ = ["BusSession", "add_bus_arguments", "bus_session", "emit"]
 
@@ -101,10 +101,7 @@ def bus_session(args: argparse.Namespace, **server_options: Any) -> Iterator[Bus
         yield BusSession(bus=bus, dispatcher=dispatcher, server=server, spec=spec)
     finally:
         dispatcher.close()
-        try:
-            bus.shutdown()
-        except Exception:  # a dead remote server: nothing left to close
-            pass
+        close_bus(bus)
         if server is not None:
             server.stop()
 

@@ -199,12 +199,13 @@ HOME_WAM7G = _ro([0.0, -2.0, 0.0, 3.13, 0.0, 1.57, 0.0])
 HOME_WAM4 = _ro([0.0, -2.0, 0.0, 3.13])
 
 #: Joint position limits [rad], rows (lower, upper): MAN Table 6 mechanical stops
-#: (= LB autotension.conf stops).
+#: (= LB autotension.conf stops), except J4 upper = 3.1416 (JHU / SRL value): Barrett's own
+#: HOME pose has J4 = 3.13 > 3.1, so the physical stop must lie beyond 3.13.
 JOINT_LIMITS = _ro([
     (-2.6, 2.6),
     (-2.0, 2.0),
     (-2.8, 2.8),
-    (-0.9, 3.1),
+    (-0.9, 3.1416),
     (-4.76, 1.24),
     (-1.6, 1.6),
     (-3.0, 3.0),

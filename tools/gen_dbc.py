@@ -1,0 +1,158 @@
+#!/usr/bin/env python3
+"""Generate a DBC description of the WAM bus from the puck property tables.
+
+Usage::
+
+    python tools/gen_dbc.py > wam.dbc          # or: python tools/gen_dbc.py -o wam.dbc
+
+The DBC lets standard CAN tools (cantools, SavvyCAN, Vector tools, ``candump | cantools
+decode``) show the WAM's traffic by name. Everything is derived from ``wamctl.puck`` — the
+same schema the driver and the emulator use — so it cannot drift from them:
+
+* packed torque frames to groups 1, 2 and 5 (``0xAA`` then four 14-bit signed values, MSB first);
+* packed position replies on group 3 (22-bit signed, big-endian; 3 bytes for arm pucks, 6 for
+  hand pucks with the break-away encoder), with the flag bits as their own signals;
+* the standard property reply of each puck on group 6, multiplexed by byte 0 (``0x80 | id``),
+  one signal per property of that puck's table (motor pucks 1-7 and 11-14, safety puck 10,
+  F/T sensor 8), 16-bit or 32-bit little-endian signed;
+* the F/T force, torque and accelerometer frames (groups 10-12), scaled to N, N·m and raw/1024.
+
+What a DBC cannot say: the 16-bit replies have DLC 4 while the message is declared with the
+32-bit length 6 (decode with ``allow_truncated=True``), and the same property id means different
+things in different firmware tables (the DBC describes the modern tables only).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from wamctl.puck.ids import ARM_IDS, FT_ID, HAND_IDS, SAFETY_ID, Group, can_id  # noqa: E402
+from wamctl.puck.properties import FT_TABLE, MOTOR_TABLE, SAFETY_TABLE, PropertyTable  # noqa: E402
+
+NODE_NAMES = {
+    0: "HOST",
+    **{i: f"WAM_PUCK{i}" for i in ARM_IDS},
+    FT_ID: "FT_SENSOR",
+    SAFETY_ID: "SAFETY_PUCK",
+    11: "HAND_F1",
+    12: "HAND_F2",
+    13: "HAND_F3",
+    14: "HAND_SPREAD",
+}
+
+
+def _signal(name: str, start: int, length: int, *, big_endian: bool, signed: bool = True,
+            factor: float = 1, unit: str = "", mux: str = "", receivers: str = "HOST") -> str:
+    order = "0" if big_endian else "1"
+    sign = "-" if signed else "+"
+    lo = -(1 << (length - 1)) * factor if signed else 0
+    hi = ((1 << (length - 1)) - 1) * factor if signed else ((1 << length) - 1) * factor
+    mux_part = f" {mux}" if mux else ""
+    return (
+        f' SG_ {name}{mux_part} : {start}|{length}@{order}{sign} ({factor:g},0) '
+        f'[{lo:g}|{hi:g}] "{unit}" {receivers}'
+    )
+
+
+def _torque_message(group: int, receivers: list[int]) -> list[str]:
+    cid = can_id(0, group, group=True)
+    rx = ",".join(NODE_NAMES[r] for r in receivers) + f",{NODE_NAMES[SAFETY_ID]}" if group in (1, 2) else ",".join(
+        NODE_NAMES[r] for r in receivers
+    )
+    lines = [f"BO_ {cid} PACKED_TORQUE_G{group}: 8 HOST"]
+    lines.append(_signal("HEADER", 0, 8, big_endian=False, signed=False, receivers=rx))
+    # Motorola start bit = position of the MSB: t1 at byte1 bit7, t2 byte2 bit1, t3 byte4 bit3, t4 byte6 bit5
+    for slot, start in zip((1, 2, 3, 4), (15, 17, 35, 53), strict=True):
+        lines.append(_signal(f"T{slot}", start, 14, big_endian=True, unit="puck", receivers=rx))
+    return lines
+
+
+def _position_message(puck: int, secondary: bool) -> list[str]:
+    cid = can_id(puck, Group.MOTOR_POSITION, group=True)
+    dlc = 6 if secondary else 3
+    lines = [f"BO_ {cid} POSITION_P{puck}: {dlc} {NODE_NAMES[puck]}"]
+    lines.append(_signal("FLAG7", 7, 1, big_endian=False, signed=False))
+    lines.append(_signal("FLAG6", 6, 1, big_endian=False, signed=False))
+    lines.append(_signal("P", 5, 22, big_endian=True, unit="counts"))
+    if secondary:
+        lines.append(_signal("FLAG7_2", 31, 1, big_endian=False, signed=False))
+        lines.append(_signal("JP", 29, 22, big_endian=True, unit="counts"))
+    return lines
+
+
+def _reply_message(puck: int, table: PropertyTable) -> list[str]:
+    cid = can_id(puck, Group.OTHER, group=True)
+    lines = [f"BO_ {cid} REPLY_P{puck}: 6 {NODE_NAMES[puck]}"]
+    lines.append(_signal("PROP", 0, 8, big_endian=False, signed=False, mux="M"))
+    for prop in table:
+        lines.append(
+            _signal(prop.name, 16, prop.width, big_endian=False, mux=f"m{0x80 | prop.id}")
+        )
+    return lines
+
+
+def _ft_messages() -> list[str]:
+    lines: list[str] = []
+    for group, name, factor, unit in (
+        (Group.FT_FORCE, "FT_FORCE", 1 / 256, "N"),
+        (Group.FT_TORQUE, "FT_TORQUE", 1 / 4096, "N.m"),
+        (Group.FT_ACCEL, "FT_ACCEL", 1 / 1024, ""),
+    ):
+        lines.append(f"BO_ {can_id(FT_ID, group, group=True)} {name}: 6 {NODE_NAMES[FT_ID]}")
+        for k, axis in enumerate("XYZ"):
+            lines.append(_signal(axis, 16 * k, 16, big_endian=False, factor=factor, unit=unit))
+    return lines
+
+
+def build_dbc() -> str:
+    """The whole DBC file as text."""
+    out = [
+        'VERSION "wamctl puck protocol (generated by tools/gen_dbc.py)"',
+        "",
+        "NS_ :",
+        "",
+        "BS_:",
+        "",
+        "BU_: " + " ".join(NODE_NAMES[n] for n in sorted(NODE_NAMES)),
+        "",
+    ]
+    messages: list[list[str]] = [
+        _torque_message(Group.LOWER_WAM, [1, 2, 3, 4]),
+        _torque_message(Group.UPPER_WAM, [5, 6, 7]),
+        _torque_message(Group.HAND, list(HAND_IDS)),
+    ]
+    messages += [_position_message(p, secondary=False) for p in ARM_IDS]
+    messages += [_position_message(p, secondary=True) for p in HAND_IDS]
+    messages += [_reply_message(p, MOTOR_TABLE) for p in (*ARM_IDS, *HAND_IDS)]
+    messages.append(_reply_message(SAFETY_ID, SAFETY_TABLE))
+    messages.append(_reply_message(FT_ID, FT_TABLE))
+    messages.append(_ft_messages())
+    for msg in messages:
+        out.extend(msg)
+        out.append("")
+    out.append(
+        'CM_ "Barrett WAM puck protocol: 1 Mbit/s, 11-bit ids (G | FROM | TO). Generated from '
+        'wamctl.puck.properties; see shared/spec/barrett_protocol.md.";'
+    )
+    out.append("")
+    return "\n".join(out)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("-o", "--output", help="write here instead of standard output")
+    args = parser.parse_args(argv)
+    text = build_dbc()
+    if args.output:
+        Path(args.output).write_text(text)
+    else:
+        sys.stdout.write(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
