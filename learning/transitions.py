@@ -91,34 +91,45 @@ def _one_hot(y_idx: np.ndarray, n_classes: int) -> np.ndarray:
 class _KernelLogitBase(ClassifierMixin, BaseEstimator):
     """Shared prediction and refit of the kernel logistic models (basis ``basis_``)."""
 
-    def _objective(self, params, K_nS, K_SS, Y, lam):
-        n, q = K_nS.shape
+    @staticmethod
+    def _objective(params, Phi, Y, lam):
+        n, r = Phi.shape
         C = Y.shape[1]
-        A = params[: q * C].reshape(q, C)
-        b = params[q * C :]
-        F = K_nS @ A + b
+        W = params[: r * C].reshape(r, C)
+        b = params[r * C :]
+        F = Phi @ W + b
         lse = logsumexp(F, axis=1)
         loss = float(np.mean(lse - np.sum(F * Y, axis=1)))
-        KA = K_SS @ A
-        reg = 0.5 * lam * float(np.sum(A * KA))
         P = np.exp(F - lse[:, None])
         R = (P - Y) / n
-        gA = K_nS.T @ R + lam * KA
-        gb = R.sum(axis=0)
-        return loss + reg, np.concatenate((gA.ravel(), gb))
+        gW = Phi.T @ R + lam * W
+        return loss + 0.5 * lam * float(np.sum(W * W)), np.concatenate((gW.ravel(), R.sum(0)))
 
     def _refit(self, K_nS, K_SS, Y, lam, A0, b0):
-        q, C = A0.shape
-        x0 = np.concatenate((A0.ravel(), b0))
+        """Minimise the regularised NLL over (α, b) for a fixed basis.
+
+        Solved in whitened coordinates: with ``K_SS = U Λ U^T`` (eigenvalues below
+        ``1e-10 Λ_max`` dropped) and ``α = U Λ^{-1/2} w``, the penalty is ``||w||^2`` and the
+        problem is a well-conditioned multinomial logistic regression on ``Φ = K_nS U Λ^{-1/2}``.
+        """
+        ev, U = np.linalg.eigh(K_SS)
+        keep = ev > 1e-10 * max(ev.max(), 1e-300)
+        ev, U = ev[keep], U[:, keep]
+        T = U / np.sqrt(ev)
+        Phi = K_nS @ T
+        C = Y.shape[1]
+        W0 = (U * np.sqrt(ev)).T @ A0
+        r = Phi.shape[1]
         res = minimize(
             self._objective,
-            x0,
-            args=(K_nS, K_SS, Y, lam),
+            np.concatenate((W0.ravel(), b0)),
+            args=(Phi, Y, lam),
             jac=True,
             method="L-BFGS-B",
             options={"maxiter": self.max_iter, "gtol": self.tol},
         )
-        return res.x[: q * C].reshape(q, C), res.x[q * C :], float(res.fun)
+        W = res.x[: r * C].reshape(r, C)
+        return T @ W, res.x[r * C :], float(res.fun)
 
     def _prepare(self, X, y):
         X, y = validate_data(self, X, y, dtype=np.float64)

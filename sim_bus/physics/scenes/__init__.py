@@ -1,0 +1,17 @@
+"""Scenes: what is on the table around the robot.
+
+``SCENES`` maps a scene name to its :class:`~sim_bus.physics.scenes._base.Scene` class;
+``World(scene=name, seed=..., scene_options={...})`` builds one. Every scene documents what it
+models and what it does not (``SCENES[name].describe()``).
+"""
+
+from __future__ import annotations
+
+from sim_bus.physics.scenes._base import Scene
+from sim_bus.physics.scenes.empty import EmptyScene
+
+SCENES: dict[str, type[Scene]] = {
+    EmptyScene.name: EmptyScene,
+}
+
+__all__ = ["SCENES", "Scene"]

@@ -1,0 +1,624 @@
+"""The MuJoCo world of the emulator: WAM + BH8-280 + a scene, seen from the motors.
+
+The pucks of ``sim_bus.firmware`` see *motors*, as real pucks do: the world models the cable
+transmissions (motor angle = ``J2MP @ q``; joint torque = ``J2MP.T @ tau_motor``; rotor
+inertia reflected through the transmission, wam_model §3.5) and the BH8-280 finger drive
+(finger motor = 93.75 (inner + outer), secondary encoder = 50 inner, spread motor =
+17.5 spread) with TorqueSwitch breakaway (wam_model §4.7).
+
+Threading: one World = one MjData, owned by one thread. :meth:`World.step` binds the world to
+the first thread that steps it and refuses any other (call :meth:`World.bind_thread` to hand
+it over explicitly). Getters do not lock; call them from the owning thread.
+
+Cost: the getters write into preallocated arrays (``out=``) or return a fresh small copy; they
+never return a view that the next step would change. State getters compute from ``qpos`` /
+``qvel`` *after* the step (exact); sensor-like getters (:meth:`World.ft_wrench`,
+:meth:`World.ft_accel`, :meth:`World.fingertip_torques`) use MuJoCo's values from the last
+step, which lag the state by one physics step (1 ms), like a sampled sensor.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from sim_bus.physics import params as P
+from sim_bus.physics.robot import ARM_ACTUATORS, HAND_ACTUATORS, build_robot_spec
+from wamctl.errors import ConfigurationError, WamError
+from wamctl.models import config as C
+
+__all__ = ["PhysicsDivergence", "World"]
+
+
+class PhysicsDivergence(WamError, RuntimeError):
+    """The physics blew up: non-finite state/acceleration, or MuJoCo raised a warning.
+
+    Attributes
+    ----------
+    time : float
+        Simulated time at detection [s].
+    warnings : dict[str, int]
+        MuJoCo warning name -> count increase since the previous check.
+    """
+
+    def __init__(self, message: str, *, time: float = math.nan,
+                 warnings: dict[str, int] | None = None) -> None:
+        super().__init__(message)
+        self.time = time
+        self.warnings = dict(warnings or {})
+
+
+def _as_vec(x: Any, n: int, what: str) -> np.ndarray:
+    a = np.asarray(x, dtype=float)
+    if a.shape != (n,):
+        raise ConfigurationError(f"{what}: expected shape ({n},), got {a.shape}")
+    return a
+
+
+def _contiguous(adrs: np.ndarray) -> slice | None:
+    if len(adrs) and np.all(np.diff(adrs) == 1):
+        return slice(int(adrs[0]), int(adrs[0]) + len(adrs))
+    return None
+
+
+class World:
+    """MuJoCo world with the motor-side interface the emulated pucks use.
+
+    Parameters
+    ----------
+    scene : str
+        A name in :data:`sim_bus.physics.scenes.SCENES` ("empty", "pick_place", "bulb",
+        "cylinders", "bin").
+    seed : int
+        Seeds the world's generator (scene randomisation, tracker noise).
+    timestep : float
+        Physics step [s] (1 ms: wam_model §6.2).
+    hand : bool
+        Mount the BH8-280 (else the bare flange; hand methods then raise).
+    ft : bool
+        Add the wrist F/T sensor (force, torque, accelerometer). Without it
+        :meth:`ft_wrench` / :meth:`ft_accel` raise :class:`ConfigurationError`.
+    scene_options : dict, optional
+        Passed to the scene (see the scene's ``default_options``).
+    breakaway_torque : float, optional
+        TorqueSwitch threshold at the inner joint [N·m]; default
+        :data:`sim_bus.physics.params.BREAKAWAY_TORQUE`.
+
+    Raises
+    ------
+    ConfigurationError
+        Unknown scene or option, bad timestep.
+
+    Notes
+    -----
+    Initial state: arm at ``config.HOME_WAM7W`` (the zeroing pose), hand open (all hand
+    joints 0), zero velocity. World frame = robot base frame (see scenes).
+    """
+
+    def __init__(self, scene: str = "empty", *, seed: int = 0, timestep: float = 0.001,
+                 hand: bool = True, ft: bool = False,
+                 scene_options: dict[str, Any] | None = None,
+                 breakaway_torque: float | None = None) -> None:
+        from sim_bus.physics.scenes import SCENES
+
+        if not (0 < timestep <= 0.01):
+            raise ConfigurationError(f"timestep must be in (0, 0.01] s, got {timestep}")
+        if scene not in SCENES:
+            raise ConfigurationError(f"unknown scene {scene!r}; known: {sorted(SCENES)}")
+        self.seed = int(seed)
+        self.rng = np.random.default_rng(self.seed)
+        self.has_hand = bool(hand)
+        self.has_ft = bool(ft)
+        self.breakaway_torque = float(P.BREAKAWAY_TORQUE if breakaway_torque is None
+                                      else breakaway_torque)
+        self.scene = SCENES[scene](self.rng, **(scene_options or {}))
+        spec = build_robot_spec(hand=hand, ft=ft, timestep=timestep)
+        self.scene.build(spec)
+        self.spec = spec
+        self.model: mujoco.MjModel = spec.compile()
+        self.data: mujoco.MjData = mujoco.MjData(self.model)
+        self._owner: int | None = None
+        self._bind_ids()
+        self.scene.bind(self)
+        self.reset()
+
+    # ------------------------------------------------------------------ setup
+    def _bind_ids(self) -> None:
+        m, d = self.model, self.data
+        jid = [m.joint(n).id for n in C.ARM_JOINT_NAMES]
+        self._arm_jid = np.array(jid)
+        qadr = m.jnt_qposadr[jid]
+        vadr = m.jnt_dofadr[jid]
+        self._arm_qadr, self._arm_vadr = qadr, vadr
+        qs, vs = _contiguous(qadr), _contiguous(vadr)
+        if qs is None or vs is None:  # pragma: no cover - the URDF tree guarantees order
+            raise ConfigurationError("arm joints are not contiguous in qpos/qvel")
+        self._q_arm = d.qpos[qs]
+        self._v_arm = d.qvel[vs]
+        self._arm_dofs = vs
+        aid = [m.actuator(n).id for n in ARM_ACTUATORS]
+        a_s = _contiguous(np.array(aid))
+        assert a_s is not None
+        self._ctrl_arm = d.ctrl[a_s]
+        self._j2mp = np.ascontiguousarray(C.J2MP_WAM7W)
+        self._j2mp_T = np.ascontiguousarray(self._j2mp.T)
+        self._buf7 = np.empty(7)
+        self._warn_total = 0
+        if self.has_hand:
+            hj = [m.joint(n).id for n in C.HAND_JOINT_NAMES]
+            hq = _contiguous(m.jnt_qposadr[hj])
+            hv = _contiguous(m.jnt_dofadr[hj])
+            assert hq is not None and hv is not None
+            self._q_hand = d.qpos[hq]
+            self._v_hand = d.qvel[hv]
+            self._hand_dofs = hv
+            names = list(C.HAND_JOINT_NAMES)
+            self._inner_i = np.array([names.index(n) for n in C.FINGER_INNER_JOINTS])
+            self._outer_i = np.array([names.index(n) for n in C.FINGER_OUTER_JOINTS])
+            self._spread_i = names.index(C.SPREAD_JOINTS[0])
+            hm = np.zeros((4, len(names)))
+            for k in range(3):
+                hm[k, self._inner_i[k]] = C.FINGER_MOTOR_RATIO
+                hm[k, self._outer_i[k]] = C.FINGER_MOTOR_RATIO
+            hm[3, self._spread_i] = C.SPREAD_RATIO
+            self._hand_m = hm
+            sec = np.zeros((3, len(names)))
+            for k in range(3):
+                sec[k, self._inner_i[k]] = C.BREAKAWAY_ENCODER_RATIO
+            self._hand_sec = sec
+            ha = [m.actuator(n).id for n in HAND_ACTUATORS]
+            hs = _contiguous(np.array(ha))
+            assert hs is not None
+            self._ctrl_hand = d.ctrl[hs]
+            self._coupling_eq = np.array(
+                [m.equality(f"bhand_f{k}_coupling").id for k in (1, 2, 3)])
+            self._lock_eq = np.array(
+                [m.equality(f"bhand_f{k}_inner_lock").id for k in (1, 2, 3)])
+            self._inner_qadr = m.jnt_qposadr[[m.joint(n).id for n in C.FINGER_INNER_JOINTS]]
+            self._outer_qadr = m.jnt_qposadr[[m.joint(n).id for n in C.FINGER_OUTER_JOINTS]]
+            self._inner_vadr = m.jnt_dofadr[[m.joint(n).id for n in C.FINGER_INNER_JOINTS]]
+            self._outer_jid = np.array([m.joint(n).id for n in C.FINGER_OUTER_JOINTS])
+            outer_bodies = [m.body(f"bhand_f{k}_outer").id for k in (1, 2, 3)]
+            # geom -> finger index (0..2) for geoms on an outer link, else -1
+            g2f = np.full(m.ngeom, -1, dtype=int)
+            for k, b in enumerate(outer_bodies):
+                g2f[m.geom_bodyid == b] = k
+            self._geom_finger = g2f
+            self._f6 = np.zeros(6)
+            self._broken = np.zeros(3, dtype=bool)
+            self._armed = np.zeros(3, dtype=bool)
+            self._stall = np.zeros(3)
+        if self.has_ft:
+            self._s_force = self._sensor_slice("ft_force")
+            self._s_torque = self._sensor_slice("ft_torque")
+            self._s_accel = self._sensor_slice("ft_accel")
+
+    def _sensor_slice(self, name: str) -> slice:
+        s = self.model.sensor(name)
+        a = int(s.adr[0])
+        return slice(a, a + int(s.dim[0]))
+
+    def reset(self) -> None:
+        """Reset to the initial state (arm at HOME, hand open, scene initial state)."""
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        self._q_arm[:] = C.HOME_WAM7W
+        if self.has_hand:
+            self._broken[:] = False
+            self._armed[:] = False
+            self._stall[:] = 0.0
+            d.eq_active[self._coupling_eq] = 1
+            d.eq_active[self._lock_eq] = 0
+        self.scene.reset(self)
+        mujoco.mj_forward(m, d)
+        self._warn_total = self._warning_count()
+
+    def bind_thread(self) -> None:
+        """Make the calling thread the owner of this world (the only one that may step)."""
+        self._owner = threading.get_ident()
+
+    # ------------------------------------------------------------------ stepping
+    @property
+    def time(self) -> float:
+        """Simulated time [s]."""
+        return float(self.data.time)
+
+    @property
+    def timestep(self) -> float:
+        """Physics step [s]."""
+        return float(self.model.opt.timestep)
+
+    def _hooks_needed(self) -> bool:
+        if self.scene.needs_step_hook:
+            return True
+        return self.has_hand and bool(self._broken.any() or self._armed.any())
+
+    def step(self, n: int = 1) -> None:
+        """Advance ``n`` physics steps with the torques set so far (held).
+
+        Parameters
+        ----------
+        n : int
+            Number of physics steps (>= 1).
+
+        Raises
+        ------
+        PhysicsDivergence
+            Non-finite acceleration/state, or any MuJoCo warning during these steps.
+        ConfigurationError
+            Called from a thread that does not own the world, or n < 1.
+        """
+        tid = threading.get_ident()
+        if self._owner is None:
+            self._owner = tid
+        elif self._owner != tid:
+            raise ConfigurationError(
+                "World.step called from a thread that does not own this World "
+                "(one MjData per thread); call bind_thread() to hand it over")
+        if n < 1:
+            raise ConfigurationError(f"step(n) needs n >= 1, got {n}")
+        m, d = self.model, self.data
+        if self._hooks_needed():
+            for _ in range(n):
+                mujoco.mj_step(m, d)
+                if self.has_hand:
+                    self._torque_switch()
+                if self.scene.needs_step_hook:
+                    self.scene.after_step(self)
+        else:
+            mujoco.mj_step(m, d, n)
+        self._check()
+
+    def _warning_count(self) -> int:
+        return sum(w.number for w in self.data.warning)
+
+    def _check(self) -> None:
+        d = self.data
+        total = self._warning_count()
+        acc = float(np.dot(d.qacc, d.qacc))
+        if total != self._warn_total or not math.isfinite(acc) or not math.isfinite(
+                float(d.qpos.sum())):
+            names = {}
+            for i, w in enumerate(d.warning):
+                if w.number:
+                    names[mujoco.mjtWarning(i).name] = int(w.number)
+            self._warn_total = total
+            raise PhysicsDivergence(
+                f"physics diverged at t={d.time:.4f} s (warnings {names or 'none'}, "
+                f"|qacc|^2={acc:.3g})", time=float(d.time), warnings=names)
+
+    # ------------------------------------------------------------------ TorqueSwitch
+    def _torque_switch(self) -> None:
+        d, m = self.data, self.model
+        dt = m.opt.timestep
+        qpos, qvel, ctrl = d.qpos, d.qvel, self._ctrl_hand
+        for k in range(3):
+            if self._broken[k]:
+                qi = qpos[self._inner_qadr[k]]
+                if ctrl[k] < 0.0 and qpos[self._outer_qadr[k]] <= qi / 3.0 + 1e-4:
+                    # clutch re-seats: back on the coupled manifold while opening
+                    d.eq_active[self._lock_eq[k]] = 0
+                    d.eq_active[self._coupling_eq[k]] = 1
+                    self._broken[k] = False
+                    self._stall[k] = 0.0
+            elif self._armed[k]:
+                if qvel[self._inner_vadr[k]] < P.BREAKAWAY_STALL_SPEED:
+                    self._stall[k] += dt
+                    if self._stall[k] >= P.BREAKAWAY_STALL_TIME - 1e-12:
+                        m.eq_data[self._lock_eq[k], 0] = qpos[self._inner_qadr[k]]
+                        d.eq_active[self._coupling_eq[k]] = 0
+                        d.eq_active[self._lock_eq[k]] = 1
+                        self._broken[k] = True
+                else:
+                    self._stall[k] = 0.0
+
+    def finger_broken_away(self) -> np.ndarray:
+        """Return which fingers are in TorqueSwitch breakaway.
+
+        Returns
+        -------
+        ndarray of bool, shape (3,)
+        """
+        self._need_hand()
+        return self._broken.copy()
+
+    # ------------------------------------------------------------------ arm, motor side
+    def arm_motor_positions(self, out: np.ndarray | None = None) -> np.ndarray:
+        """Motor angles ``J2MP @ q`` [motor rad].
+
+        Parameters
+        ----------
+        out : ndarray, shape (7,), optional
+            Preallocated float64 output (no allocation).
+
+        Returns
+        -------
+        ndarray, shape (7,)
+        """
+        if out is None:
+            out = np.empty(7)
+        np.dot(self._j2mp, self._q_arm, out=out)
+        return out
+
+    def arm_motor_velocities(self, out: np.ndarray | None = None) -> np.ndarray:
+        """Motor velocities ``J2MP @ qdot`` [motor rad/s].
+
+        Parameters
+        ----------
+        out : ndarray, shape (7,), optional
+
+        Returns
+        -------
+        ndarray, shape (7,)
+        """
+        if out is None:
+            out = np.empty(7)
+        np.dot(self._j2mp, self._v_arm, out=out)
+        return out
+
+    def set_arm_motor_torques(self, tau_m: Any) -> None:
+        """Set the 7 motor torques [N·m at the motor], held until changed.
+
+        Joint torque = ``J2MP.T @ tau_m``; each actuator saturates at the peak motor torque.
+
+        Parameters
+        ----------
+        tau_m : array_like, shape (7,)
+
+        Raises
+        ------
+        ConfigurationError
+            Wrong shape or non-finite value.
+        """
+        t = np.asarray(tau_m, dtype=float)
+        if t.shape != (7,) or not math.isfinite(float(np.dot(t, t))):
+            raise ConfigurationError(f"arm motor torques must be 7 finite floats, got {t!r}")
+        self._ctrl_arm[:] = t
+
+    # ------------------------------------------------------------------ arm, joint side
+    def arm_joint_positions(self, out: np.ndarray | None = None) -> np.ndarray:
+        """Joint angles (ground truth, for tests) [rad], shape (7,)."""
+        if out is None:
+            return self._q_arm.copy()
+        out[:] = self._q_arm
+        return out
+
+    def arm_joint_velocities(self, out: np.ndarray | None = None) -> np.ndarray:
+        """Joint velocities (ground truth) [rad/s], shape (7,)."""
+        if out is None:
+            return self._v_arm.copy()
+        out[:] = self._v_arm
+        return out
+
+    def set_arm_joint_positions(self, q: Any) -> None:
+        """Teleport the arm to ``q`` with zero velocity everywhere (for tests).
+
+        Parameters
+        ----------
+        q : array_like, shape (7,)
+        """
+        q = _as_vec(q, 7, "set_arm_joint_positions")
+        self._q_arm[:] = q
+        self.data.qvel[:] = 0.0
+        self.data.qacc_warmstart[:] = 0.0
+        mujoco.mj_forward(self.model, self.data)
+
+    def apply_external_wrench(self, body: str, wrench: Any) -> None:
+        """Apply a world-frame wrench (force, torque) at a body's COM, held until changed.
+
+        Parameters
+        ----------
+        body : str
+            Body name (e.g. ``"wam_tool"``, ``"bhand_palm"``, ``"bulb"``).
+        wrench : array_like, shape (6,)
+            (fx, fy, fz, tx, ty, tz) [N, N·m]; zeros to clear.
+        """
+        w = _as_vec(wrench, 6, "apply_external_wrench")
+        try:
+            bid = self.model.body(body).id
+        except KeyError:
+            raise ConfigurationError(f"no body named {body!r}") from None
+        self.data.xfrc_applied[bid] = w
+
+    # ------------------------------------------------------------------ hand
+    def _need_hand(self) -> None:
+        if not self.has_hand:
+            raise ConfigurationError("this World has no hand (hand=False)")
+
+    def hand_motor_positions(self, out: np.ndarray | None = None) -> np.ndarray:
+        """Hand motor angles [motor rad]: F1-F3 ``93.75 (inner + outer)``, spread ``17.5 s``.
+
+        ``counts = angle * CTS / 2π`` (CTS 4096). Before breakaway this is 125 * inner.
+
+        Parameters
+        ----------
+        out : ndarray, shape (4,), optional
+
+        Returns
+        -------
+        ndarray, shape (4,)
+        """
+        self._need_hand()
+        if out is None:
+            out = np.empty(4)
+        np.dot(self._hand_m, self._q_hand, out=out)
+        return out
+
+    def hand_secondary_positions(self, out: np.ndarray | None = None) -> np.ndarray:
+        """Breakaway (secondary) encoder angles ``50 * inner`` [encoder rad], shape (3,)."""
+        self._need_hand()
+        if out is None:
+            out = np.empty(3)
+        np.dot(self._hand_sec, self._q_hand, out=out)
+        return out
+
+    def set_hand_motor_torques(self, tau: Any) -> None:
+        """Set the 4 hand motor torques (F1, F2, F3, spread) [N·m at the motor], held.
+
+        Positive closes the finger / increases the spread.
+
+        Parameters
+        ----------
+        tau : array_like, shape (4,)
+
+        Raises
+        ------
+        ConfigurationError
+            No hand, wrong shape or non-finite value.
+        """
+        self._need_hand()
+        t = np.asarray(tau, dtype=float)
+        if t.shape != (4,) or not math.isfinite(float(np.dot(t, t))):
+            raise ConfigurationError(f"hand motor torques must be 4 finite floats, got {t!r}")
+        self._ctrl_hand[:] = t
+        armed = C.FINGER_INNER_RATIO * t[:3] > self.breakaway_torque
+        self._stall[~armed] = 0.0
+        self._armed[:] = armed
+
+    def hand_joint_positions(self, out: np.ndarray | None = None) -> np.ndarray:
+        """Hand joint angles (truth), ``config.HAND_JOINT_NAMES`` order [rad], shape (8,)."""
+        self._need_hand()
+        if out is None:
+            return self._q_hand.copy()
+        out[:] = self._q_hand
+        return out
+
+    def set_hand_joint_positions(self, inner: Any, spread: float = 0.0) -> None:
+        """Teleport the fingers (coupled, outer = inner / 3) and spread; zero velocity.
+
+        Parameters
+        ----------
+        inner : array_like, shape (3,)
+            Inner joint angles [rad].
+        spread : float
+            Spread angle [rad] (F1 and F2).
+        """
+        self._need_hand()
+        inner = _as_vec(inner, 3, "set_hand_joint_positions")
+        q = self._q_hand
+        q[self._inner_i] = inner
+        q[self._outer_i] = inner * (C.FINGER_INNER_RATIO / C.FINGER_OUTER_RATIO)
+        q[[0, 3]] = spread
+        d = self.data
+        d.eq_active[self._coupling_eq] = 1
+        d.eq_active[self._lock_eq] = 0
+        self._broken[:] = False
+        self._stall[:] = 0.0
+        d.qvel[:] = 0.0
+        mujoco.mj_forward(self.model, d)
+
+    def fingertip_torques(self, out: np.ndarray | None = None) -> np.ndarray:
+        """Torque about each distal (outer) joint from contact loads on the outer link [N·m].
+
+        Positive = the load resists closing (strain gauge above its ≈2000 no-load count).
+        This is the quantity the BH8-280 strain gauges measure (wam_model §4.8); the
+        firmware turns it into 12-bit counts. Gravity/inertia of the link are not included.
+
+        Parameters
+        ----------
+        out : ndarray, shape (3,), optional
+
+        Returns
+        -------
+        ndarray, shape (3,)
+        """
+        self._need_hand()
+        if out is None:
+            out = np.zeros(3)
+        else:
+            out[:] = 0.0
+        m, d = self.model, self.data
+        ncon = d.ncon
+        if ncon == 0:
+            return out
+        geoms = d.contact.geom[:ncon]
+        f1 = self._geom_finger[geoms[:, 0]]
+        f2 = self._geom_finger[geoms[:, 1]]
+        hits = np.nonzero((f1 >= 0) | (f2 >= 0))[0]
+        f6 = self._f6
+        for i in hits:
+            i = int(i)
+            mujoco.mj_contactForce(m, d, i, f6)
+            frame = d.contact.frame[i].reshape(3, 3)
+            fw = frame.T @ f6[:3]  # force on geom2, world frame
+            pos = d.contact.pos[i]
+            for k, sign in ((f2[i], 1.0), (f1[i], -1.0)):
+                if k < 0:
+                    continue
+                jid = self._outer_jid[k]
+                r = pos - d.xanchor[jid]
+                tau = np.dot(np.cross(r, sign * fw), d.xaxis[jid])
+                out[k] -= tau
+        return out
+
+    def fingertip_contact_forces(self, out: np.ndarray | None = None) -> np.ndarray:
+        """Touch-sensor normal force at each fingertip site (r = 12 mm) [N], shape (3,)."""
+        self._need_hand()
+        if out is None:
+            out = np.empty(3)
+        sd = self.data.sensordata
+        for k in range(3):
+            out[k] = sd[self.model.sensor(f"bhand_f{k + 1}_touch").adr[0]]
+        return out
+
+    # ------------------------------------------------------------------ F/T
+    def ft_wrench(self, out: np.ndarray | None = None) -> np.ndarray:
+        """Wrist F/T reading (fx, fy, fz, tx, ty, tz) in the ``ft_site`` frame [N, N·m].
+
+        MuJoCo convention: the force/torque the arm (parent) exerts on the hand subtree, at
+        the flange. With the hand hanging still this is its weight (tare in firmware).
+
+        Returns
+        -------
+        ndarray, shape (6,)
+
+        Raises
+        ------
+        ConfigurationError
+            World built with ``ft=False``.
+        """
+        if not self.has_ft:
+            raise ConfigurationError("this World has no F/T sensor (ft=False)")
+        if out is None:
+            out = np.empty(6)
+        sd = self.data.sensordata
+        out[:3] = sd[self._s_force]
+        out[3:] = sd[self._s_torque]
+        return out
+
+    def ft_accel(self, out: np.ndarray | None = None) -> np.ndarray:
+        """Accelerometer at ``ft_site`` (specific force, includes -gravity) [m/s²], (3,)."""
+        if not self.has_ft:
+            raise ConfigurationError("this World has no F/T sensor (ft=False)")
+        if out is None:
+            out = np.empty(3)
+        out[:] = self.data.sensordata[self._s_accel]
+        return out
+
+    # ------------------------------------------------------------------ scene
+    def tracker_pose(self) -> np.ndarray:
+        """Noisy pose of the scene's tracked object (magnetic tracker), world frame.
+
+        Returns
+        -------
+        ndarray, shape (4, 4)
+            Homogeneous transform world <- object.
+
+        Raises
+        ------
+        ConfigurationError
+            The scene has no tracker.
+        """
+        return self.scene.tracker_pose(self)
+
+    def body_pose(self, body: str) -> np.ndarray:
+        """True pose of a body (world <- body), shape (4, 4) (from the last forward pass)."""
+        b = self.model.body(body).id
+        T = np.eye(4)
+        T[:3, :3] = self.data.xmat[b].reshape(3, 3)
+        T[:3, 3] = self.data.xpos[b]
+        return T
