@@ -89,7 +89,7 @@ class Demonstration:
         name: str = "",
         meta: Mapping[str, Any] | None = None,
     ) -> None:
-        t = np.asarray(time, dtype=float)
+        t = np.array(time, dtype=float)  # own copy: it is made read-only below
         if t.ndim != 1 or t.size == 0:
             raise DemonstrationError(f"time must be a non-empty 1-D array; got shape {t.shape}")
         if not np.all(np.isfinite(t)):
@@ -118,7 +118,7 @@ class Demonstration:
                 )
             if not np.all(np.isfinite(a)):
                 raise DemonstrationError(f"channel {key!r} contains NaN or infinite values")
-            a = np.ascontiguousarray(a)
+            a = np.array(a, order="C")  # own copy: made read-only
             a.setflags(write=False)
             chans[key] = a
         lab = np.asarray(labels)
@@ -370,6 +370,9 @@ class MPLibrary(Mapping):
             raise DemonstrationError(
                 f"MP {label!r} is not in the library (labels: {list(self._mps)})"
             ) from None
+
+    def __contains__(self, label: object) -> bool:
+        return label in self._mps
 
     def __iter__(self) -> Iterator[Label]:
         return iter(self._mps)

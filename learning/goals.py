@@ -11,20 +11,26 @@ Pipeline for one dimension::
 
 Readings chosen where the paper is not exact
 --------------------------------------------
-* Eq. (1) is implemented *as written*, with the squared difference
+* Eq. (1) is implemented *as written* by default, with the squared difference
   ``t_i = t_{i-1} + (s_i - s_{i-1})**2`` (not the absolute difference, which would be
-  arc length). Consequence: the time axis is not in units of ``s`` (slopes ``a`` are in
-  ``1/[s]``), which is harmless because only the sign of ``a`` and the prediction ``u`` are used.
+  arc length). Consequence: ``ds/dt = 1/|Δs|`` grows as the motion slows down, so on a
+  decelerating approach ``s(t)`` is convex and the weighted line's end prediction ``u`` lags
+  behind the last sample in the direction of motion. On smooth, noise-free data (the LASA
+  handwriting set) this lag is large; with ``time_exponent=1`` (arc length, which may be the
+  intended "velocity normalisation") a monotone segment is exactly linear in ``t`` and
+  ``u`` is its last sample. Both are available; the default follows the paper's text.
 * A segment whose normalised time does not advance (a constant segment, ``t_N == t_1``) has no
   defined slope; it gets ``a = 0`` and ``b`` = the weighted mean of its samples, so it pulls the
   goal to its value from both sides (eq. 5, ``a_j = 0`` branch).
 * ``a_j == 0`` is tested exactly unless ``slope_tol > 0`` is given; with ``slope_tol`` the
   test is ``|a_j| <= slope_tol``.
-* Ties: the candidate minimisers of the piecewise-quadratic cost (7) are evaluated in increasing
-  order of their interval and the first one with the lowest cost is kept. The cost is convex
-  (a sum of squared hinge functions), so a tie between different points can only happen inside
-  the zero-cost region, which is a single interval between two consecutive thresholds; ties
-  elsewhere are floating-point coincidences.
+* Ties: the cost (7) is convex (a sum of squared hinge functions), so different minimisers
+  exist only when a zero-cost region exists; that region is a single interval between two
+  consecutive thresholds (``[max u_j over a_j > 0, min u_j over a_j < 0]``), and its candidate
+  (centre or finite border) is returned even though its end points, reached as clipped
+  candidates of the neighbouring intervals, cost zero as well. Without a zero-cost region the
+  candidates are evaluated in increasing order and the first with the lowest cost is kept
+  (ties are then floating-point coincidences).
 * Zero-cost interval: the centre of the interval, as the paper says. If that interval is
   unbounded (every segment points the same way, the paper's Figure 9a), its *finite border* is
   taken: the farthest prediction in the direction of motion, the least extrapolation that does
@@ -140,7 +146,7 @@ def _as_segments_2d(segments) -> list[np.ndarray]:
 # --------------------------------------------------------------------------- eq. (1)
 
 
-def normalized_time(s) -> np.ndarray:
+def normalized_time(s, exponent: float = 2.0) -> np.ndarray:
     """Velocity-normalised time of a segment, eq. (1).
 
     ``t_0 = 0`` and ``t_i = t_{i-1} + (s_i - s_{i-1})**2``: time advances with the *squared*
@@ -164,7 +170,8 @@ def normalized_time(s) -> np.ndarray:
         raise LearningValueError("s is empty")
     t = np.zeros_like(a)
     if a.shape[0] > 1:
-        np.cumsum(np.diff(a, axis=0) ** 2, axis=0, out=t[1:])
+        d = np.abs(np.diff(a, axis=0))
+        np.cumsum(d * d if exponent == 2.0 else d**exponent, axis=0, out=t[1:])
     return t
 
 
@@ -240,7 +247,9 @@ def fit_line(t, s, power: float = 2.0) -> LineFit:
     return LineFit(a, sm - a * tm)
 
 
-def line_predictions(segments, power: float = 2.0) -> tuple[np.ndarray, np.ndarray]:
+def line_predictions(
+    segments, power: float = 2.0, time_exponent: float = 2.0
+) -> tuple[np.ndarray, np.ndarray]:
     """Slopes and end predictions of every segment of one dimension (eqs. 1, 3, 4).
 
     Parameters
@@ -248,6 +257,8 @@ def line_predictions(segments, power: float = 2.0) -> tuple[np.ndarray, np.ndarr
     segments : sequence of array_like, each shape (n_samples_j,)
     power : float, default 2.0
         Weight exponent of eq. (3).
+    time_exponent : float, default 2.0
+        Exponent of eq. (1), see :func:`normalized_time`.
 
     Returns
     -------
@@ -260,7 +271,7 @@ def line_predictions(segments, power: float = 2.0) -> tuple[np.ndarray, np.ndarr
     a = np.empty(len(segs))
     u = np.empty(len(segs))
     for j, s in enumerate(segs):
-        t = normalized_time(s)
+        t = normalized_time(s, time_exponent)
         fit = fit_line(t, s, power)
         a[j] = fit.slope
         u[j] = fit.slope * t[-1] + fit.intercept
@@ -332,6 +343,11 @@ def goal_from_predictions(slopes, predictions, slope_tol: float = 0.0) -> float:
             c = float(lo)  # unbounded zero-cost region above: its finite border
         else:
             c = float(hi)  # unbounded zero-cost region below: its finite border
+        if not np.any(active):
+            # The zero-cost region (unique, see module docstring). Its borders also cost 0 and
+            # may have been reached as clipped candidates of neighbouring intervals; the paper
+            # takes the interval's centre (or finite border), so this candidate wins.
+            return c
         j = _cost(c, a, u, pos, neg)
         if j < best_j:
             best_c, best_j = c, j
@@ -339,7 +355,9 @@ def goal_from_predictions(slopes, predictions, slope_tol: float = 0.0) -> float:
     return best_c
 
 
-def learn_goal(segments, power: float = 2.0, slope_tol: float = 0.0) -> float:
+def learn_goal(
+    segments, power: float = 2.0, slope_tol: float = 0.0, time_exponent: float = 2.0
+) -> float:
     """Attractor goal of one MP in one task-space dimension (paper §2, eqs. 1-10).
 
     Parameters
@@ -350,6 +368,8 @@ def learn_goal(segments, power: float = 2.0, slope_tol: float = 0.0) -> float:
         Weight exponent of eq. (3).
     slope_tol : float, default 0.0
         Slopes with ``|a_j| <= slope_tol`` count as zero in eq. (5).
+    time_exponent : float, default 2.0
+        Exponent of eq. (1): 2 as the paper writes it, 1 for arc length.
 
     Returns
     -------
@@ -366,18 +386,20 @@ def learn_goal(segments, power: float = 2.0, slope_tol: float = 0.0) -> float:
     >>> 0.88 < learn_goal([up, down]) < 1.07
     True
     """
-    a, u = line_predictions(segments, power)
+    a, u = line_predictions(segments, power, time_exponent)
     return goal_from_predictions(a, u, slope_tol)
 
 
-def learn_goals(segments, power: float = 2.0, slope_tol: float = 0.0) -> np.ndarray:
+def learn_goals(
+    segments, power: float = 2.0, slope_tol: float = 0.0, time_exponent: float = 2.0
+) -> np.ndarray:
     """Attractor goal of one MP, every dimension learned independently.
 
     Parameters
     ----------
     segments : sequence of array_like, each shape (n_samples_j, n_dims)
         One array per activation of the MP.
-    power, slope_tol
+    power, slope_tol, time_exponent
         See :func:`learn_goal`.
 
     Returns
@@ -387,7 +409,10 @@ def learn_goals(segments, power: float = 2.0, slope_tol: float = 0.0) -> np.ndar
     segs = _as_segments_2d(segments)
     n_dims = segs[0].shape[1]
     return np.array(
-        [learn_goal([s[:, d] for s in segs], power, slope_tol) for d in range(n_dims)]
+        [
+            learn_goal([s[:, d] for s in segs], power, slope_tol, time_exponent)
+            for d in range(n_dims)
+        ]
     )
 
 
@@ -445,13 +470,17 @@ def _projected(y: np.ndarray, B: np.ndarray) -> np.ndarray:
 
 
 def _segment_rate(tau: np.ndarray, y: np.ndarray, order: int) -> float:
-    """Variable projection: the decay rate minimising the residual of ``g + B(rate) c``."""
+    """Variable projection: the decay rate minimising the residual of ``g + B(rate) c``.
+
+    ``y`` has shape (n,) or (n, k); with several columns the rate is shared by all of them.
+    """
     span = tau[-1] - tau[0]
     lo, hi = np.log(0.05 / span), np.log(200.0 / span)
+    Y = y if y.ndim == 2 else y[:, None]
 
     def resid(log_rate: float) -> float:
-        r = _projected(y, _basis(tau, np.exp(log_rate), order))
-        return float(np.dot(r, r))
+        r = _projected(Y, _basis(tau, np.exp(log_rate), order))
+        return float(np.sum(r * r))
 
     # coarse grid, then a bounded refinement around the best grid point (deterministic)
     grid = np.linspace(lo, hi, 25)
@@ -465,7 +494,9 @@ def _segment_rate(tau: np.ndarray, y: np.ndarray, order: int) -> float:
     return float(np.exp(grid[k]))
 
 
-def fit_attractor_goal(segments, times=None, order: int = 1, discard_start: float = 0.0) -> float:
+def fit_attractor_goal(
+    segments, times=None, order: int = 1, discard_start: float = 0.0, rates=None
+) -> float:
     """EXTENSION (not in the paper): goal from fitting linear-attractor dynamics, one dimension.
 
     Model of segment ``j`` (``tau`` = time since the segment's first kept sample)::
@@ -490,6 +521,9 @@ def fit_attractor_goal(segments, times=None, order: int = 1, discard_start: floa
     discard_start : float in [0, 0.9], default 0.0
         Fraction of each segment's samples dropped at its start (the previous MP's motion
         disturbs it).
+    rates : sequence of float, optional
+        Known decay rate of each segment (skips the search; used by
+        :func:`fit_attractor_goals` to share one rate over all dimensions of a segment).
 
     Returns
     -------
@@ -516,14 +550,14 @@ def fit_attractor_goal(segments, times=None, order: int = 1, discard_start: floa
     num = 0.0
     den = 0.0
     min_len = order + 3
-    for t, s in zip(ts, segs, strict=True):
+    for j, (t, s) in enumerate(zip(ts, segs, strict=True)):
         k0 = int(discard_start * len(s))
         t, s = t[k0:], s[k0:]
         if len(s) < min_len or np.ptp(s) == 0.0:
             continue
         tau = t - t[0]
         # Scale-free: the rate search is on tau, the values are centred for conditioning.
-        rate = _segment_rate(tau, s - s.mean(), order)
+        rate = _segment_rate(tau, s - s.mean(), order) if rates is None else float(rates[j])
         B = _basis(tau, rate, order)
         # Projector onto the orthogonal complement of span(B): g enters as g * 1.
         q, _ = np.linalg.qr(B)
@@ -540,7 +574,7 @@ def fit_attractor_goal(segments, times=None, order: int = 1, discard_start: floa
 
 
 def fit_attractor_goals(
-    segments, times=None, order: int = 1, discard_start: float = 0.0
+    segments, times=None, order: int = 1, discard_start: float = 0.0, shared_rate: bool = True
 ) -> np.ndarray:
     """EXTENSION: :func:`fit_attractor_goal` for every dimension of one MP.
 
@@ -550,15 +584,35 @@ def fit_attractor_goals(
     times : sequence of array_like, each shape (n_samples_j,), optional
     order, discard_start
         See :func:`fit_attractor_goal`.
+    shared_rate : bool, default True
+        One decay rate per segment for all dimensions (an MP is one attractor with one gain),
+        found by variable projection on all dimensions together; ``False`` searches a rate
+        per dimension.
 
     Returns
     -------
     goal : ndarray, shape (n_dims,)
     """
     segs = _as_segments_2d(segments)
+    n_dims = segs[0].shape[1]
+    rates = None
+    if shared_rate and n_dims > 1:
+        if order not in (1, 2):
+            raise LearningValueError(f"order must be 1 or 2, got {order!r}")
+        if not 0.0 <= discard_start <= 0.9:
+            raise LearningValueError(f"discard_start must be in [0, 0.9], got {discard_start}")
+        rates = []
+        for j, s in enumerate(segs):
+            t = np.arange(len(s), dtype=float) if times is None else _as_1d(times[j], "times")
+            k0 = int(discard_start * len(s))
+            t, s = t[k0:], s[k0:]
+            if len(s) < order + 3 or np.ptp(t) == 0.0:
+                rates.append(1.0)  # segment is skipped by fit_attractor_goal anyway
+                continue
+            rates.append(_segment_rate(t - t[0], s - s.mean(axis=0), order))
     return np.array(
         [
-            fit_attractor_goal([s[:, d] for s in segs], times, order, discard_start)
-            for d in range(segs[0].shape[1])
+            fit_attractor_goal([s[:, d] for s in segs], times, order, discard_start, rates)
+            for d in range(n_dims)
         ]
     )

@@ -107,9 +107,9 @@ class PuckFirmware:
             "SAVE": self._write_save,
             "LOAD": self._write_load,
             "DEF": self._write_def,
-            "GRPA": self._write_group,
-            "GRPB": self._write_group,
-            "GRPC": self._write_group,
+            "GRPA": lambda v: self._store("GRPA", v),
+            "GRPB": lambda v: self._store("GRPB", v),
+            "GRPC": lambda v: self._store("GRPC", v),
             "ROLE": self._write_readonly,
             "VERS": self._write_readonly,
         }
@@ -226,11 +226,7 @@ class PuckFirmware:
 
     def _store(self, name: str, value: int) -> None:
         self.values[name] = value
-        if name in _GROUP_PROPS:
-            self._write_group(value)
-
-    def _write_group(self, value: int) -> None:
-        if self.server is not None:
+        if name in _GROUP_PROPS and self.server is not None:
             self.server.invalidate_routes()
 
     def _write_readonly(self, value: int) -> None:

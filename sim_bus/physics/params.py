@@ -60,3 +60,11 @@ FIXTURE_CONTYPE, FIXTURE_CONAFFINITY = 4, 2
 
 #: Equality softness for the finger couplings (timeconst >= 2 dt at 1 ms).
 COUPLING_SOLREF = (0.004, 1.0)
+#: Stiffer limits/contacts for the light finger links (0.04-0.06 kg driven through a
+#: 93.75:1 worm train): timeconst 4 ms (>= 2 dt at 1 ms), high impedance.
+HAND_SOLREF = (0.004, 1.0)
+HAND_SOLIMP = (0.95, 0.99, 0.001, 0.5, 2.0)
+#: Stiff (non-creeping) Coulomb friction for the hand motor tendons: with MuJoCo's default
+#: soft friction an unloaded finger creeps ~0.02 rad/s; with these < 0.001 rad/s.
+WORM_SOLREF_FRICTION = (0.004, 1.0)
+WORM_SOLIMP_FRICTION = (0.99, 0.999, 0.001, 0.5, 2.0)

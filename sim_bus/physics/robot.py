@@ -152,7 +152,14 @@ def _add_hand(spec: mujoco.MjSpec) -> None:
             e.name = f"bhand_{k}_coupling"
         e.solref = list(P.COUPLING_SOLREF)
     for name in C.HAND_JOINT_NAMES:
-        spec.joint(name).damping = [P.HAND_JOINT_DAMPING, 0.0, 0.0]
+        j = spec.joint(name)
+        j.damping = [P.HAND_JOINT_DAMPING, 0.0, 0.0]
+        j.solref_limit = list(P.HAND_SOLREF)
+        j.solimp_limit = list(P.HAND_SOLIMP)
+    for g in spec.geoms:
+        if g.parent.name.startswith("bhand"):
+            g.solref = list(P.HAND_SOLREF)
+            g.solimp = list(P.HAND_SOLIMP)
     ratio = C.FINGER_MOTOR_RATIO
     for k in range(3):
         inner, outer = C.FINGER_INNER_JOINTS[k], C.FINGER_OUTER_JOINTS[k]
@@ -162,6 +169,8 @@ def _add_hand(spec: mujoco.MjSpec) -> None:
         t.armature = P.HAND_TENDON_ARMATURE
         t.damping = [P.HAND_TENDON_DAMPING, 0.0, 0.0]
         t.frictionloss = P.FINGER_MOTOR_FRICTIONLOSS
+        t.solref_friction = list(P.WORM_SOLREF_FRICTION)
+        t.solimp_friction = list(P.WORM_SOLIMP_FRICTION)
         a = spec.add_actuator(name=HAND_ACTUATORS[k], target=t.name,
                               trntype=mujoco.mjtTrn.mjTRN_TENDON)
         a.set_to_motor()
@@ -181,6 +190,8 @@ def _add_hand(spec: mujoco.MjSpec) -> None:
     t.armature = P.HAND_TENDON_ARMATURE
     t.damping = [P.HAND_TENDON_DAMPING, 0.0, 0.0]
     t.frictionloss = P.SPREAD_MOTOR_FRICTIONLOSS
+    t.solref_friction = list(P.WORM_SOLREF_FRICTION)
+    t.solimp_friction = list(P.WORM_SOLIMP_FRICTION)
     a = spec.add_actuator(name=HAND_ACTUATORS[3], target=t.name,
                           trntype=mujoco.mjtTrn.mjTRN_TENDON)
     a.set_to_motor()

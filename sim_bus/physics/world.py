@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 import threading
+from collections.abc import Callable
 from typing import Any
 
 import mujoco
@@ -87,6 +88,9 @@ class World:
     breakaway_torque : float, optional
         TorqueSwitch threshold at the inner joint [N·m]; default
         :data:`sim_bus.physics.params.BREAKAWAY_TORQUE`.
+    spec_edit : callable, optional
+        ``f(spec)`` called on the MjSpec after the scene is built and before compiling
+        (tests and experiments: add an obstacle, change a parameter).
 
     Raises
     ------
@@ -102,7 +106,8 @@ class World:
     def __init__(self, scene: str = "empty", *, seed: int = 0, timestep: float = 0.001,
                  hand: bool = True, ft: bool = False,
                  scene_options: dict[str, Any] | None = None,
-                 breakaway_torque: float | None = None) -> None:
+                 breakaway_torque: float | None = None,
+                 spec_edit: Callable[[mujoco.MjSpec], None] | None = None) -> None:
         from sim_bus.physics.scenes import SCENES
 
         if not (0 < timestep <= 0.01):
@@ -118,10 +123,13 @@ class World:
         self.scene = SCENES[scene](self.rng, **(scene_options or {}))
         spec = build_robot_spec(hand=hand, ft=ft, timestep=timestep)
         self.scene.build(spec)
+        if spec_edit is not None:
+            spec_edit(spec)
         self.spec = spec
         self.model: mujoco.MjModel = spec.compile()
         self.data: mujoco.MjData = mujoco.MjData(self.model)
         self._owner: int | None = None
+        self._hand_hook = False
         self._bind_ids()
         self.scene.bind(self)
         self.reset()
@@ -147,7 +155,8 @@ class World:
         self._j2mp = np.ascontiguousarray(C.J2MP_WAM7W)
         self._j2mp_T = np.ascontiguousarray(self._j2mp.T)
         self._buf7 = np.empty(7)
-        self._warn_total = 0
+        # view onto mjData.warning[].number (cheap to poll; cached: d.warning is slow)
+        self._warn_numbers = d.warning.number
         if self.has_hand:
             hj = [m.joint(n).id for n in C.HAND_JOINT_NAMES]
             hq = _contiguous(m.jnt_qposadr[hj])
@@ -211,11 +220,11 @@ class World:
             self._broken[:] = False
             self._armed[:] = False
             self._stall[:] = 0.0
+            self._hand_hook = False
             d.eq_active[self._coupling_eq] = 1
             d.eq_active[self._lock_eq] = 0
         self.scene.reset(self)
         mujoco.mj_forward(m, d)
-        self._warn_total = self._warning_count()
 
     def bind_thread(self) -> None:
         """Make the calling thread the owner of this world (the only one that may step)."""
@@ -233,9 +242,7 @@ class World:
         return float(self.model.opt.timestep)
 
     def _hooks_needed(self) -> bool:
-        if self.scene.needs_step_hook:
-            return True
-        return self.has_hand and bool(self._broken.any() or self._armed.any())
+        return self.scene.needs_step_hook or self._hand_hook
 
     def step(self, n: int = 1) -> None:
         """Advance ``n`` physics steps with the torques set so far (held).
@@ -273,23 +280,17 @@ class World:
             mujoco.mj_step(m, d, n)
         self._check()
 
-    def _warning_count(self) -> int:
-        return sum(w.number for w in self.data.warning)
-
     def _check(self) -> None:
-        d = self.data
-        total = self._warning_count()
-        acc = float(np.dot(d.qacc, d.qacc))
-        if total != self._warn_total or not math.isfinite(acc) or not math.isfinite(
-                float(d.qpos.sum())):
-            names = {}
-            for i, w in enumerate(d.warning):
-                if w.number:
-                    names[mujoco.mjtWarning(i).name] = int(w.number)
-            self._warn_total = total
+        # MuJoCo itself flags NaN/inf/huge qpos, qvel, qacc (mjWARN_BAD*) and full buffers;
+        # autoreset is disabled, so polling the warning counters catches every divergence.
+        if self._warn_numbers.any():
+            d = self.data
+            names = {mujoco.mjtWarning(i).name: int(c)
+                     for i, c in enumerate(self._warn_numbers) if c}
+            self._warn_numbers[:] = 0  # report each warning once
             raise PhysicsDivergence(
-                f"physics diverged at t={d.time:.4f} s (warnings {names or 'none'}, "
-                f"|qacc|^2={acc:.3g})", time=float(d.time), warnings=names)
+                f"physics diverged at t={d.time:.4f} s (MuJoCo warnings {names})",
+                time=float(d.time), warnings=names)
 
     # ------------------------------------------------------------------ TorqueSwitch
     def _torque_switch(self) -> None:
@@ -305,6 +306,7 @@ class World:
                     d.eq_active[self._coupling_eq[k]] = 1
                     self._broken[k] = False
                     self._stall[k] = 0.0
+                    self._update_hand_hook()
             elif self._armed[k]:
                 if qvel[self._inner_vadr[k]] < P.BREAKAWAY_STALL_SPEED:
                     self._stall[k] += dt
@@ -313,6 +315,7 @@ class World:
                         d.eq_active[self._coupling_eq[k]] = 0
                         d.eq_active[self._lock_eq[k]] = 1
                         self._broken[k] = True
+                        self._update_hand_hook()
                 else:
                     self._stall[k] = 0.0
 
@@ -448,6 +451,14 @@ class World:
         np.dot(self._hand_m, self._q_hand, out=out)
         return out
 
+    def hand_motor_velocities(self, out: np.ndarray | None = None) -> np.ndarray:
+        """Hand motor velocities [motor rad/s], shape (4,) (same map as the positions)."""
+        self._need_hand()
+        if out is None:
+            out = np.empty(4)
+        np.dot(self._hand_m, self._v_hand, out=out)
+        return out
+
     def hand_secondary_positions(self, out: np.ndarray | None = None) -> np.ndarray:
         """Breakaway (secondary) encoder angles ``50 * inner`` [encoder rad], shape (3,)."""
         self._need_hand()
@@ -475,9 +486,18 @@ class World:
         if t.shape != (4,) or not math.isfinite(float(np.dot(t, t))):
             raise ConfigurationError(f"hand motor torques must be 4 finite floats, got {t!r}")
         self._ctrl_hand[:] = t
-        armed = C.FINGER_INNER_RATIO * t[:3] > self.breakaway_torque
-        self._stall[~armed] = 0.0
-        self._armed[:] = armed
+        thr = self.breakaway_torque / C.FINGER_INNER_RATIO
+        armed, stall = self._armed, self._stall
+        for k in range(3):
+            a = bool(t[k] > thr)
+            armed[k] = a
+            if not a:
+                stall[k] = 0.0
+        self._update_hand_hook()
+
+    def _update_hand_hook(self) -> None:
+        a, b = self._armed, self._broken
+        self._hand_hook = bool(a[0] or a[1] or a[2] or b[0] or b[1] or b[2])
 
     def hand_joint_positions(self, out: np.ndarray | None = None) -> np.ndarray:
         """Hand joint angles (truth), ``config.HAND_JOINT_NAMES`` order [rad], shape (8,)."""
@@ -508,6 +528,7 @@ class World:
         d.eq_active[self._lock_eq] = 0
         self._broken[:] = False
         self._stall[:] = 0.0
+        self._update_hand_hook()
         d.qvel[:] = 0.0
         mujoco.mj_forward(self.model, d)
 

@@ -15,12 +15,23 @@ libbarrett low-pass filters it (ω_p = 180 rad/s). Here:
   ``shared/notes/transport_and_timing.md``). It is an alpha-beta(-gamma) filter.
 * :class:`FiniteDifference` and :class:`LowPassDifference` (libbarrett's way) for comparison.
 
-What it buys (``tests/unit/test_estimation.py`` measures it; wam7w J1 resolution 36.5 µrad,
-500 Hz, a 0.5 Hz / 0.5 rad sine quantised at one count): the finite difference has a velocity
-noise RMS of ~10 mrad/s with 18 mrad/s steps (one count per tick), the default filter
-(σ_a = 10 rad/s²) ~2.5 mrad/s — about 4× less noise — for a lag of ~4 ms
-(two ticks) at that frequency; libbarrett's 180 rad/s low-pass gets a similar noise level with
-a 5.6 ms lag. Lower ``accel_std`` smooths more and lags more.
+What it buys (``tests/unit/test_estimation.py`` measures it: wam7w, 500 Hz, a 0.5 Hz /
+0.5 rad sine quantised at one encoder count; "noise" = RMS error left after removing the
+best-fit delay, "lag" = that delay):
+
+=====================  ==================  ==================
+estimator              J1 (36.5 µrad/cnt)  J7 (103 µrad/cnt)
+=====================  ==================  ==================
+finite difference      7.2 mrad/s, 1.0 ms  (spikes of one count per tick: 18 / 51 mrad/s)
+KF, σ_a = 2 rad/s²     2.5 mrad/s, 2.5 ms  3.2 mrad/s, 4.5 ms
+libbarrett LP 180      1.2 mrad/s, 6.5 ms  3.2 mrad/s, 6.5 ms
+=====================  ==================  ==================
+
+So against a plain difference: ~3x less noise for 1.5 ms more lag; against libbarrett's
+fixed low-pass: much less lag at equal noise on the coarse joints, because the gain follows
+each joint's resolution (``R``) instead of one cut-off for all. At rest a quantised reading is
+constant and every estimator reads exactly 0. ``accel_std`` is the knob: lower smooths more
+and lags more (σ_a = 1: 1.7 mrad/s, 3.5 ms on J1).
 
 Every estimator has the same interface: ``reset(q0)``, ``update(q) -> (position, velocity)``
 (views of preallocated arrays, shape (n,)), and attributes ``position``, ``velocity``.
@@ -111,7 +122,7 @@ def design_velocity_filter(
     resolution: np.ndarray | float,
     *,
     model: str = "cv",
-    accel_std: float | np.ndarray = 10.0,
+    accel_std: float | np.ndarray = 2.0,
     jerk_std: float | np.ndarray = 1000.0,
     n_joints: int | None = None,
     tol: float = 1e-12,
@@ -129,7 +140,8 @@ def design_velocity_filter(
         Constant velocity (white acceleration, variance ``accel_std²``) or constant
         acceleration (white jerk, variance ``jerk_std²``).
     accel_std, jerk_std : float or array, shape (n,)
-        Process noise (rad/s², rad/s³). Larger follows faster and smooths less.
+        Process noise (rad/s², rad/s³). Larger follows faster and smooths less; the default
+        σ_a = 2 rad/s² suits hand-guided and attractor motions of the WAM.
     n_joints : int, optional
         Number of joints when ``resolution`` is a scalar (default 7).
     tol : float

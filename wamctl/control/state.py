@@ -83,6 +83,10 @@ class ControlState:
         Wake time minus deadline (s).
     reading : object
         The raw reading returned by the robot io.
+    armed : bool
+        The safety module has been seen ACTIVE in this run (always True without polling).
+    armed_tick, armed_t : int, float
+        Tick and control time at which it was first seen ACTIVE (-1, 0 before).
     """
 
     def __init__(self, n: int, period: float) -> None:
@@ -100,6 +104,9 @@ class ControlState:
         self.safety_mode: int | None = None
         self.lateness = 0.0
         self.reading: Any = None
+        self.armed = False
+        self.armed_tick = -1
+        self.armed_t = 0.0
 
     def __repr__(self) -> str:
         return (f"ControlState(tick={self.tick}, t={self.t:.4f}, q={np.array2string(self.q, precision=3)}, "

@@ -165,9 +165,9 @@ class Puck:
             The table now in use.
         """
         if role or self.role is None:
-            self.role = self._get_id(_ROLE, "ROLE", 16, timeout, retries)
-        self.version = self._get_id(_VERS, "VERS", 16, timeout, retries)
-        self.status = self._get_id(_STAT, "STAT", 16, timeout, retries)
+            self.role = self.get_id(_ROLE, "ROLE", 16, timeout, retries)
+        self.version = self.get_id(_VERS, "VERS", 16, timeout, retries)
+        self.status = self.get_id(_STAT, "STAT", 16, timeout, retries)
         self._table = None
         return self.table
 
@@ -204,9 +204,11 @@ class Puck:
         p = self.table[name]
         if p.id == codec.PROP_P and self.type is PuckType.MOTOR:
             return self._get_position(timeout, retries)
-        return self._get_id(p.id, p.name, p.width, timeout, retries)
+        return self.get_id(p.id, p.name, p.width, timeout, retries)
 
-    def _get_id(self, prop_id: int, name: str, width: int, timeout: float, retries: int) -> int:
+    def get_id(self, prop_id: int, name: str = "?", width: int = 16,
+               timeout: float = DEFAULT_GET_TIMEOUT, retries: int = DEFAULT_GET_RETRIES) -> int:
+        """GET by raw property id (universal ids during discovery and wake); see :meth:`get`."""
         msg = codec.make_get(self.id, prop_id)
         key = self._reply_key
         match = reply_matcher(prop_id)
@@ -288,7 +290,7 @@ class Puck:
 
         Returns the STAT value (and stores it).
         """
-        self.status = self._get_id(_STAT, "STAT", 16, timeout, retries)
+        self.status = self.get_id(_STAT, "STAT", 16, timeout, retries)
         return self.status
 
     def save(self, name: str, *, blocking: bool = True, timeout: float = DEFAULT_GET_TIMEOUT,

@@ -8,10 +8,15 @@ models and what it does not (``SCENES[name].describe()``).
 from __future__ import annotations
 
 from sim_bus.physics.scenes._base import Scene
+from sim_bus.physics.scenes.bin import BinScene
+from sim_bus.physics.scenes.bulb import BulbScene
+from sim_bus.physics.scenes.cylinders import CylinderScene
 from sim_bus.physics.scenes.empty import EmptyScene
+from sim_bus.physics.scenes.pick_place import PickPlaceScene
 
 SCENES: dict[str, type[Scene]] = {
-    EmptyScene.name: EmptyScene,
+    cls.name: cls
+    for cls in (EmptyScene, PickPlaceScene, BulbScene, CylinderScene, BinScene)
 }
 
 __all__ = ["SCENES", "Scene"]

@@ -1,0 +1,587 @@
+"""The learned sequential skill: goals, sequence graph and per-node transition classifiers.
+
+``Skill(...).fit(demonstrations, mp_library)`` runs the paper's three stages:
+
+1. **Goals** — for every MP, :func:`learning.goals.learn_goals` on its task channels over all
+   of its activations (or a baseline / the attractor-fit extension, ``goal_method``); then the
+   diagonal ``Σ`` of its goal-distance feature (:func:`learning.features.learn_sigma`).
+2. **Sequence graph** — ``graph="global"`` (default), ``"local"`` or ``"full"`` (the paper's
+   fully connected baseline).
+3. **Transition classifiers** — one per node with successors
+   (:mod:`learning.transitions`); inputs are the features of the MPs involved: the node's own
+   MP first, then its successors' MPs in node order (each MP once), each contributing its
+   goal-distance feature (if it has one) and its own feature channels; then the skill's
+   ``shared_features`` channels.
+
+For the fully connected graph, history is not used at all (that is the baseline's point): every
+node gets the same classifier, trained on every sample of every demonstration with the node
+active at that sample as its class, on the features of all MPs.
+
+:class:`SkillRunner` holds the active node and decides once per control tick with the fast
+numpy path. Observations are flat vectors laid out as ``Skill.layout_`` (a list of
+``(channel, width)``; :meth:`Skill.observation` builds one from a mapping), so the control
+thread does no dictionary work.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+from sklearn.base import BaseEstimator, clone
+from sklearn.pipeline import Pipeline
+from sklearn.preprocessing import StandardScaler
+
+from .demonstration import Demonstration, MPLibrary, _selection
+from .errors import DemonstrationError, LearningTypeError, LearningValueError, NotFittedError
+from .features import goal_distance, learn_sigma
+from .goals import fit_attractor_goals, goal_last_sample, goal_mean_end_points, learn_goals
+from .graph import SequenceGraph, full_graph, global_graph, local_graph
+from .transitions import (
+    FastClassifier,
+    compile_fast,
+    constant_fast,
+    fast_from_arrays,
+    make_estimator,
+    node_training_pieces,
+    subsample_indices,
+)
+
+__all__ = ["GOAL_METHODS", "GRAPHS", "Skill", "SkillRunner"]
+
+GRAPHS = ("global", "local", "full")
+GOAL_METHODS = ("paper", "attractor", "mean", "last")
+
+
+class Skill:
+    """A sequential skill learned from kinesthetic demonstrations (scikit-learn style).
+
+    Parameters
+    ----------
+    graph : {"global", "local", "full"}, default "global"
+    classifier : {"svm", "lr", "klr", "ivm", "gmm"} or estimator, default "svm"
+        A name (see :func:`learning.transitions.make_estimator`) or an unfitted estimator that
+        :func:`~learning.transitions.compile_fast` supports (it is cloned per node).
+    classifier_params : dict, optional
+        Overrides of the named classifier's defaults.
+    goal_method : {"paper", "attractor", "mean", "last"}, default "paper"
+        ``"paper"``: eqs. 1-10; ``"attractor"``: the attractor-fit extension; ``"mean"`` and
+        ``"last"``: the baselines.
+    fold : bool, default True
+        Fold repetitions in the global graph.
+    shared_features : channel selection, optional
+        Feature channels given to every node's classifier (e.g. object pose).
+    standardize : bool, default False
+        Put a ``StandardScaler`` before each classifier (goal-distance features are already in
+        ``[0, 1]``; raw channels may need it).
+    max_samples_per_node : int or None, default 3000
+        Training samples per node classifier, a seeded class-stratified subsample (bounds the
+        cost of SVM/kernel training on long recordings).
+    sigma_max_samples : int, default 2000
+        See :func:`learning.features.learn_sigma`.
+    random_state : int, default 0
+
+    Attributes
+    ----------
+    mp_library_ : MPLibrary
+    goals_ : dict label -> ndarray, shape (n_task_dims,)
+    sigmas_ : dict label -> ndarray, shape (n_task_dims,)
+        Diagonal of each MP's ``Σ``.
+    graph_ : SequenceGraph
+    node_inputs_ : list of tuple of labels
+        Per node, the MPs whose features feed its classifier.
+    estimators_ : list of estimator or None
+        Per node (``None``: no successors, the node never leaves).
+    fast_ : list of FastClassifier or None
+    layout_ : list of (str, int)
+        Channel order and widths of the flat observation vector.
+    n_features_per_node_ : list of int
+    """
+
+    def __init__(
+        self,
+        graph="global",
+        classifier="svm",
+        classifier_params=None,
+        goal_method="paper",
+        fold=True,
+        shared_features=(),
+        standardize=False,
+        max_samples_per_node=3000,
+        sigma_max_samples=2000,
+        random_state=0,
+    ):
+        self.graph = graph
+        self.classifier = classifier
+        self.classifier_params = classifier_params
+        self.goal_method = goal_method
+        self.fold = fold
+        self.shared_features = shared_features
+        self.standardize = standardize
+        self.max_samples_per_node = max_samples_per_node
+        self.sigma_max_samples = sigma_max_samples
+        self.random_state = random_state
+
+    def get_params(self, deep: bool = False) -> dict:
+        return {k: getattr(self, k) for k in (
+            "graph", "classifier", "classifier_params", "goal_method", "fold",
+            "shared_features", "standardize", "max_samples_per_node", "sigma_max_samples",
+            "random_state",
+        )}
+
+    def __repr__(self) -> str:
+        p = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())
+        return f"Skill({p})"
+
+    # ------------------------------------------------------------------ validation
+
+    def _check_params(self) -> None:
+        if self.graph not in GRAPHS:
+            raise LearningValueError(f"graph must be one of {GRAPHS}, got {self.graph!r}")
+        if self.goal_method not in GOAL_METHODS:
+            raise LearningValueError(
+                f"goal_method must be one of {GOAL_METHODS}, got {self.goal_method!r}"
+            )
+        if not isinstance(self.classifier, str | BaseEstimator):
+            raise LearningTypeError(
+                "classifier must be a name or a scikit-learn estimator, got "
+                f"{type(self.classifier).__name__}"
+            )
+
+    @staticmethod
+    def _check_demos(demonstrations, lib: MPLibrary) -> list[Demonstration]:
+        if isinstance(demonstrations, Demonstration) or not isinstance(demonstrations, Sequence):
+            raise LearningTypeError("demonstrations must be a list of Demonstration objects")
+        if len(demonstrations) == 0:
+            raise DemonstrationError("demonstrations is empty")
+        for d, demo in enumerate(demonstrations):
+            if not isinstance(demo, Demonstration):
+                raise LearningTypeError(
+                    f"demonstrations[{d}] must be a Demonstration, got {type(demo).__name__}"
+                )
+            for lab in demo.label_sequence():
+                if lab not in lib:
+                    raise DemonstrationError(
+                        f"demonstrations[{d}] uses MP {lab!r}, which is not in the MP library "
+                        f"(labels: {lib.labels})"
+                    )
+        return list(demonstrations)
+
+    # ------------------------------------------------------------------ fit
+
+    def fit(self, demonstrations, mp_library) -> Skill:
+        """Learn goals, the sequence graph and the node classifiers.
+
+        Parameters
+        ----------
+        demonstrations : list of Demonstration
+        mp_library : MPLibrary
+
+        Returns
+        -------
+        self
+        """
+        self._check_params()
+        if not isinstance(mp_library, MPLibrary):
+            raise LearningTypeError(
+                f"mp_library must be an MPLibrary, got {type(mp_library).__name__}"
+            )
+        demos = self._check_demos(demonstrations, mp_library)
+        shared = _selection(self.shared_features, "shared_features")
+        self.mp_library_ = mp_library
+        self.shared_features_ = shared
+        used = []
+        for demo in demos:
+            for lab in demo.label_sequence():
+                if lab not in used:
+                    used.append(lab)
+        order = [lab for lab in mp_library.labels if lab in used]
+        self.layout_ = self._make_layout(demos, order, shared)
+        segs_per_demo = [demo.segments() for demo in demos]
+
+        # 1. goals and Σ
+        self.goals_, self.sigmas_ = {}, {}
+        for lab in order:
+            mp = mp_library[lab]
+            if not mp.goal_distance:
+                continue
+            pieces, times = [], []
+            for demo, segs in zip(demos, segs_per_demo, strict=True):
+                state = mp.task_state(demo)
+                for seg in segs:
+                    if seg.label == lab:
+                        pieces.append(state[seg.slice])
+                        times.append(demo.time[seg.slice])
+            goal = self._learn_goal(pieces, times)
+            self.goals_[lab] = goal
+            self.sigmas_[lab] = learn_sigma(pieces, goal, self.sigma_max_samples)
+
+        # 2. graph
+        if self.graph == "global":
+            g = global_graph(demos, fold=self.fold)
+        elif self.graph == "local":
+            g = local_graph(demos)
+        else:
+            g = full_graph(order, demos)
+        self.graph_ = g
+
+        # 3. classifiers
+        tables = [self._feature_table(demo) for demo in demos]
+        m = g.n_nodes
+        self.node_inputs_ = []
+        self.estimators_ = []
+        self.fast_ = []
+        self.n_features_per_node_ = []
+        shared_est = None
+        for n in range(m):
+            if self.graph == "full":
+                mps = tuple(order)
+            else:
+                mps = tuple(dict.fromkeys([g.nodes[n], *(g.nodes[j] for j in g.successors(n))]))
+            self.node_inputs_.append(mps)
+            cols = self._columns(mps)
+            self.n_features_per_node_.append(len(cols))
+            if self.graph == "full":
+                if shared_est is None:
+                    X, y = self._full_data(g, tables, segs_per_demo, cols)
+                    shared_est = self._fit_estimator(X, y)
+                est = shared_est
+            else:
+                pieces = node_training_pieces(g, n)
+                if not pieces:
+                    self.estimators_.append(None)
+                    self.fast_.append(None)
+                    continue
+                X = np.concatenate(
+                    [tables[d][segs_per_demo[d][k].slice][:, cols] for d, k, _ in pieces]
+                )
+                y = np.concatenate(
+                    [np.full(len(segs_per_demo[d][k]), c, dtype=np.intp) for d, k, c in pieces]
+                )
+                est = self._fit_estimator(X, y)
+            self.estimators_.append(est)
+            if isinstance(est, _Constant):
+                self.fast_.append(constant_fast(est.label, len(cols)))
+            else:
+                self.fast_.append(compile_fast(est))
+        self._build_runtime()
+        return self
+
+    def _learn_goal(self, pieces, times) -> np.ndarray:
+        if self.goal_method == "paper":
+            return learn_goals(pieces)
+        if self.goal_method == "attractor":
+            return fit_attractor_goals(pieces, times)
+        if self.goal_method == "mean":
+            return goal_mean_end_points(pieces)
+        return goal_last_sample(pieces)
+
+    def _fit_estimator(self, X, y):
+        idx = subsample_indices(y, self.max_samples_per_node, self.random_state)
+        X, y = X[idx], y[idx]
+        if np.unique(y).size < 2:
+            return _Constant(int(y[0]))
+        if isinstance(self.classifier, str):
+            est = make_estimator(
+                self.classifier, self.random_state, **(self.classifier_params or {})
+            )
+        else:
+            est = clone(self.classifier)
+        if self.standardize:
+            est = Pipeline([("scale", StandardScaler()), ("clf", est)])
+        return est.fit(X, y)
+
+    def _full_data(self, g, tables, segs_per_demo, cols):
+        Xs, ys = [], []
+        for d, w in enumerate(g.walks):
+            for k, node in enumerate(w):
+                seg = segs_per_demo[d][k]
+                Xs.append(tables[d][seg.slice][:, cols])
+                ys.append(np.full(len(seg), node, dtype=np.intp))
+        return np.concatenate(Xs), np.concatenate(ys)
+
+    # ------------------------------------------------------------------ features
+
+    def _make_layout(self, demos, order, shared) -> list[tuple[str, int]]:
+        """Channels of the observation vector in order of first use, with their widths."""
+        lib = self.mp_library_
+        names: list[str] = []
+        for lab in order:
+            mp = lib[lab]
+            sels = (mp.task_channels if mp.goal_distance else ()) + mp.feature_channels
+            for ch, _ in sels:
+                if ch not in names:
+                    names.append(ch)
+        for ch, _ in shared:
+            if ch not in names:
+                names.append(ch)
+        widths = {}
+        for d, demo in enumerate(demos):
+            for ch in names:
+                w = demo.channel(ch).shape[1]
+                if widths.setdefault(ch, w) != w:
+                    raise DemonstrationError(
+                        f"channel {ch!r} has {w} columns in demonstrations[{d}] but "
+                        f"{widths[ch]} in an earlier one"
+                    )
+        # columns of the feature table, per MP (None = shared)
+        self._table_order_ = list(order)
+        self._table_cols_ = {}
+        c = 0
+        for lab in order:
+            mp = lib[lab]
+            n_cols = (1 if mp.goal_distance else 0) + demos[0].select(mp.feature_channels).shape[1]
+            self._table_cols_[lab] = list(range(c, c + n_cols))
+            c += n_cols
+        n_sh = demos[0].select(shared).shape[1]
+        self._table_cols_[None] = list(range(c, c + n_sh))
+        return [(ch, widths[ch]) for ch in names]
+
+    def _columns(self, mps) -> list[int]:
+        """Columns of the feature table that feed a node with input MPs ``mps``."""
+        cols: list[int] = []
+        for lab in mps:
+            cols.extend(self._table_cols_[lab])
+        cols.extend(self._table_cols_[None])
+        return cols
+
+    def _feature_table(self, demo: Demonstration) -> np.ndarray:
+        """All features of a demonstration, shape (n_samples, n_table_columns)."""
+        parts = []
+        for lab in self._table_order_:
+            mp = self.mp_library_[lab]
+            if lab in self.goals_:
+                x = goal_distance(mp.task_state(demo), self.goals_[lab], self.sigmas_[lab])
+                parts.append(x[:, None])
+            parts.append(mp.feature_state(demo))
+        parts.append(demo.select(self.shared_features_))
+        return np.concatenate(parts, axis=1)
+
+    # ------------------------------------------------------------------ runtime
+
+    def _build_runtime(self) -> None:
+        """Per-node index arrays into the flat observation (used by SkillRunner)."""
+        offsets = {}
+        o = 0
+        for ch, w in self.layout_:
+            offsets[ch] = (o, w)
+            o += w
+        self.n_observation_ = o
+
+        def idx(selection):
+            out = []
+            for ch, dims in selection:
+                start, w = offsets[ch]
+                out.extend(start + d for d in (range(w) if dims is None else dims))
+            return out
+
+        self._runtime_ = []
+        for n in range(self.graph_.n_nodes):
+            if self.fast_[n] is None:
+                self._runtime_.append(None)
+                continue
+            gd_idx, gd_goal, gd_inv, gd_starts, gd_pos = [], [], [], [], []
+            raw_idx, raw_pos = [], []
+            pos = 0
+            for lab in self.node_inputs_[n]:
+                mp = self.mp_library_[lab]
+                if lab in self.goals_:
+                    gd_starts.append(len(gd_idx))
+                    gd_idx.extend(idx(mp.task_channels))
+                    gd_goal.extend(self.goals_[lab])
+                    gd_inv.extend(1.0 / self.sigmas_[lab])
+                    gd_pos.append(pos)
+                    pos += 1
+                fi = idx(mp.feature_channels)
+                raw_idx.extend(fi)
+                raw_pos.extend(range(pos, pos + len(fi)))
+                pos += len(fi)
+            si = idx(self.shared_features_)
+            raw_idx.extend(si)
+            raw_pos.extend(range(pos, pos + len(si)))
+            pos += len(si)
+            self._runtime_.append(
+                _NodeRuntime(
+                    np.asarray(gd_idx, dtype=np.intp),
+                    np.asarray(gd_goal, dtype=float),
+                    np.asarray(gd_inv, dtype=float),
+                    np.asarray(gd_starts, dtype=np.intp),
+                    np.asarray(gd_pos, dtype=np.intp),
+                    np.asarray(raw_idx, dtype=np.intp),
+                    np.asarray(raw_pos, dtype=np.intp),
+                    pos,
+                )
+            )
+
+    def _check_fitted(self) -> None:
+        if not hasattr(self, "fast_"):
+            raise NotFittedError("this Skill is not fitted; call fit(demonstrations, mp_library)")
+
+    def observation(self, values: Mapping[str, object]) -> np.ndarray:
+        """Flat observation vector from a mapping channel -> current values.
+
+        Returns
+        -------
+        ndarray, shape (n_observation_,)
+        """
+        self._check_fitted()
+        out = np.empty(self.n_observation_)
+        o = 0
+        for ch, w in self.layout_:
+            if ch not in values:
+                raise DemonstrationError(f"observation lacks channel {ch!r}")
+            v = np.asarray(values[ch], dtype=float).ravel()
+            if v.size != w:
+                raise DemonstrationError(f"observation channel {ch!r} has {v.size} values, not {w}")
+            out[o : o + w] = v
+            o += w
+        return out
+
+    def observations(self, demo: Demonstration) -> np.ndarray:
+        """Flat observations of every sample of a demonstration, shape (n_samples, n_obs)."""
+        self._check_fitted()
+        return demo.select([(ch, None) for ch, _ in self.layout_])
+
+    def node_features(self, demo: Demonstration, node: int) -> np.ndarray:
+        """Classifier inputs of ``node`` at every sample, shape (n_samples, n_features)."""
+        self._check_fitted()
+        return self._feature_table(demo)[:, self._columns(self.node_inputs_[node])]
+
+    def initial_node(self) -> int:
+        """The initial node at which most demonstrations started (lowest index on ties)."""
+        self._check_fitted()
+        starts = [w[0] for w in self.graph_.walks] or self.graph_.initial_nodes()
+        vals, counts = np.unique(starts, return_counts=True)
+        return int(vals[np.argmax(counts)])
+
+    def runner(self, start_node: int | None = None) -> SkillRunner:
+        """A new :class:`SkillRunner` (own buffers; one per thread)."""
+        return SkillRunner(self, start_node)
+
+
+# ---------------------------------------------------------------------------------------------
+
+
+
+class _Constant:
+    """Stand-in estimator of a node whose training data has a single class."""
+
+    def __init__(self, label: int) -> None:
+        self.label = label
+
+    def predict(self, X):
+        return np.full(np.asarray(X).shape[0], self.label)
+
+
+class _NodeRuntime:
+    __slots__ = (
+        "buf", "gd_goal", "gd_idx", "gd_inv", "gd_pos", "gd_starts", "raw_idx", "raw_pos",
+        "tmp", "tmp2",
+    )
+
+    def __init__(self, gd_idx, gd_goal, gd_inv, gd_starts, gd_pos, raw_idx, raw_pos, n):
+        self.gd_idx, self.gd_goal, self.gd_inv = gd_idx, gd_goal, gd_inv
+        self.gd_starts, self.gd_pos = gd_starts, gd_pos
+        self.raw_idx, self.raw_pos = raw_idx, raw_pos
+        self.buf = np.zeros(n)
+        self.tmp = np.empty(gd_idx.size)
+        self.tmp2 = np.empty(gd_idx.size)
+
+    def copy(self) -> _NodeRuntime:
+        return _NodeRuntime(
+            self.gd_idx, self.gd_goal, self.gd_inv, self.gd_starts, self.gd_pos,
+            self.raw_idx, self.raw_pos, self.buf.size,
+        )
+
+    def features(self, obs: np.ndarray) -> np.ndarray:
+        """Fill and return the node's input buffer from a flat observation."""
+        if self.gd_idx.size:
+            t, t2 = self.tmp, self.tmp2
+            np.take(obs, self.gd_idx, out=t)
+            np.subtract(self.gd_goal, t, out=t)
+            np.multiply(t, self.gd_inv, out=t2)
+            np.multiply(t2, t, out=t2)
+            m = np.add.reduceat(t2, self.gd_starts)
+            m *= -0.5
+            np.expm1(m, out=m)
+            np.negative(m, out=m)
+            self.buf[self.gd_pos] = m
+        if self.raw_idx.size:
+            self.buf[self.raw_pos] = obs[self.raw_idx]
+        return self.buf
+
+
+class SkillRunner:
+    """Holds the active node of a fitted :class:`Skill` and decides once per tick.
+
+    Parameters
+    ----------
+    skill : Skill
+        Fitted.
+    start_node : int, optional
+        Default :meth:`Skill.initial_node`.
+
+    Attributes
+    ----------
+    active_node : int
+    active_mp : label
+    n_switches : int
+    """
+
+    def __init__(self, skill: Skill, start_node: int | None = None) -> None:
+        skill._check_fitted()
+        self.skill = skill
+        self._nodes = list(skill.graph_.nodes)
+        # own copies of the fast classifiers and buffers (thread confinement)
+        self._fast: list[FastClassifier | None] = [
+            None if f is None else fast_from_arrays(f.kind, f.classes, f.n_features, f.to_arrays())
+            for f in skill.fast_
+        ]
+        self._rt = [None if r is None else r.copy() for r in skill._runtime_]
+        self._n_obs = skill.n_observation_
+        self.reset(start_node)
+
+    def reset(self, start_node: int | None = None) -> None:
+        """Go back to the start node (default: :meth:`Skill.initial_node`)."""
+        node = self.skill.initial_node() if start_node is None else int(start_node)
+        if not 0 <= node < len(self._nodes):
+            raise LearningValueError(f"start_node {node} outside 0..{len(self._nodes) - 1}")
+        self.active_node = node
+        self.active_mp = self._nodes[node]
+        self.n_switches = 0
+
+    def step(self, features) -> object:
+        """Decide the active MP for this tick.
+
+        Parameters
+        ----------
+        features : ndarray, shape (n_observation,), or mapping channel -> values
+            The current observation laid out as ``skill.layout_`` (a mapping is converted with
+            :meth:`Skill.observation`, which allocates; pass arrays in the control thread).
+
+        Returns
+        -------
+        label
+            The MP active after this tick's decision.
+        """
+        if not isinstance(features, np.ndarray):
+            features = self.skill.observation(features)
+        if features.shape != (self._n_obs,):
+            raise LearningValueError(
+                f"observation must have shape ({self._n_obs},), got {features.shape}"
+            )
+        n = self.active_node
+        fast = self._fast[n]
+        if fast is None:
+            return self.active_mp
+        x = self._rt[n].features(features)
+        nxt = int(fast.classes[fast.predict_one(x)])
+        if nxt != n:
+            self.active_node = nxt
+            self.active_mp = self._nodes[nxt]
+            self.n_switches += 1
+        return self.active_mp
+
+    def run(self, observations) -> list:
+        """Step through rows of ``observations`` (n_steps, n_obs); the MP after every step."""
+        return [self.step(np.ascontiguousarray(o)) for o in np.asarray(observations, dtype=float)]

@@ -1,0 +1,456 @@
+"""Safety puck firmware (node 10) and the pendant.
+
+The emulated safety board (spec §4.5-4.6, §8 item 8):
+
+* boots READY (VERS ≥ 61, ROLE SAFETY) in MODE IDLE, as if the user had pressed Shift+Idle;
+  the arm pucks are then powered (in STAT RESET);
+* MODE 0 ESTOP / 1 IDLE / 2 ACTIVE: software may only lower it; only the pendant raises it;
+* listens to groups 1, 2 and 3, so it **overhears** every packed torque command and every
+  position reply, and checks them:
+
+  - **torque**: every slot of every packed frame on groups 1 and 2 against TL1 (warning) and
+    TL2 (fault);
+  - **velocity**: once it has heard all seven arm positions of a cycle, it unwraps the 22-bit
+    counts, turns motors 1-4 into joint angles with the wam7w transmission and CTS = 4096 (the
+    board's own configuration, ``wamctl.models.config``), runs the 4-DOF forward kinematics
+    (DH rows 1-4 of ``DH_WAM7W``) and takes the larger Cartesian speed of two points, the
+    elbow (frame-3 origin) and a forearm point 350 mm along the J4 link axis past frame 4
+    (the "4-DOF end-point", spec §4.5: "about 350 mm from the elbow, wrist motion not
+    included"). Speed = displacement between two samples / simulated time between them,
+    compared in Q4.12 m/s with VL1 (warning) and VL2 (fault, 0 = never). IFAULT := n makes
+    it skip the checks of the next n samples. A velocity fault that is still ≥ VL2 0.5 s
+    after it escalates to E-stop (wiki);
+  - **heartbeat**: while ACTIVE, once position replies have been heard, a gap of more than
+    :data:`HEARTBEAT_TIMEOUT` (50 ms, simulated time) in group-3 traffic is a heartbeat fault.
+    This timeout is the emulator's reading of an UNCONFIRMED behaviour (spec §4.6). In
+    lockstep simulated time only advances with GET P, so the heartbeat fault can only be seen
+    in real-time mode (or when the arm pucks stop answering while GET P keeps coming);
+
+* faults are only acted on while ACTIVE: the board drops to IDLE, sets the arm pucks to MODE
+  IDLE and latches the status group at FAULT (PEN) until the next pendant press. Warnings are
+  live (recomputed every sample);
+* E-stop (pendant, software MODE := 0, or escalation): the arm pucks lose power and go silent,
+  ZERO is cleared; Shift+Idle powers them again in STAT RESET with new (random) encoder offsets;
+* Shift+Activate (IDLE → ACTIVE) sets every READY arm puck to MODE TORQUE, as the real board
+  does (spec §2.9/§4.3), and clears latched faults;
+* PEN is computed: one-hot status groups (velocity, torque, voltage = SAFE, heartbeat, other =
+  SAFE), the display ('0' normal, 'E' E-stop, 'H' heartbeat fault, 'L' velocity/torque fault),
+  Idle/Activate lights, and the button being pressed (shown for 0.2 s of wall time after
+  :meth:`Pendant.press`, else NONE).
+
+**Auto-activate** (``SimServer(auto_activate=True)``): models the user pressing Shift+Activate
+once the driver is ready. The rule: while MODE is IDLE and ZERO = 1, once the board has heard
+:data:`AUTO_ACTIVATE_CYCLES` (5) complete position cycles (all seven arm replies) *after ZERO
+was written to 1*, the pendant presses Shift+Activate. It fires once per zeroing (ZERO 0 → 1),
+so a fault is not silently undone; press the pendant from a test to re-activate.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import TYPE_CHECKING
+
+from wamctl.models import config as C
+from wamctl.puck.ids import ARM_IDS, Group
+from wamctl.puck.properties import MotorMode, Role, SafetyMode, Status
+
+from sim_bus.firmware.base import PuckFirmware
+
+if TYPE_CHECKING:  # pragma: no cover
+    from sim_bus.server import SimServer
+
+__all__ = [
+    "AUTO_ACTIVATE_CYCLES",
+    "HEARTBEAT_TIMEOUT",
+    "SAFETY_VERSION",
+    "Pendant",
+    "SafetyPuck",
+    "four_dof_points",
+]
+
+SAFETY_VERSION = 150
+HEARTBEAT_TIMEOUT = 0.050
+AUTO_ACTIVATE_CYCLES = 5
+ESCALATION_TIME = 0.5
+ENDPOINT_DISTANCE = 0.35
+BUTTON_SHOW_S = 0.2
+
+SAFE, WARNING, FAULT = 0, 1, 2
+_DISPLAY = {"0": 0x3F, "E": 0x79, "H": 0x76, "L": 0x38}
+_BUTTON_BITS = {"estop": 0b00, "shift_activate": 0b01, "shift_idle": 0b10, None: 0b11}
+BUTTONS = ("shift_idle", "shift_activate", "estop")
+
+_M2JP4 = [[float(C.M2JP_WAM7W[i][j]) for j in range(4)] for i in range(4)]
+_DH4 = [tuple(float(x) for x in C.DH_WAM7W[i]) for i in range(4)]
+_RAD_PER_COUNT = 2.0 * math.pi / C.ARM_PUCK_DEFAULTS[1]["CTS"]
+
+
+def _wrap22(d: int) -> int:
+    return ((d + (1 << 21)) & 0x3FFFFF) - (1 << 21)
+
+
+def four_dof_points(q: list[float]) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    """Elbow and forearm-end points [m] of the 4-DOF arm at joint angles ``q[:4]``.
+
+    Returns
+    -------
+    elbow, end : tuple of 3 floats
+        The frame-3 origin, and the point :data:`ENDPOINT_DISTANCE` along z of frame 4.
+    """
+    # R (3x3 row-major) and p accumulate A1..A4, A_i = Rz(th) Tz(d) Tx(a) Rx(alpha)
+    r = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
+    p = [0.0, 0.0, 0.0]
+    elbow = (0.0, 0.0, 0.0)
+    for i in range(4):
+        a, alpha, d, off = _DH4[i]
+        th = q[i] + off
+        ct, st, ca, sa = math.cos(th), math.sin(th), math.cos(alpha), math.sin(alpha)
+        # local A rotation columns and translation
+        m = (ct, -st * ca, st * sa, st, ct * ca, -ct * sa, 0.0, sa, ca)
+        t = (a * ct, a * st, d)
+        p = [
+            p[k] + r[3 * k] * t[0] + r[3 * k + 1] * t[1] + r[3 * k + 2] * t[2] for k in range(3)
+        ]
+        r = [
+            r[3 * k] * m[c] + r[3 * k + 1] * m[3 + c] + r[3 * k + 2] * m[6 + c]
+            for k in range(3)
+            for c in range(3)
+        ]
+        if i == 2:
+            elbow = (p[0], p[1], p[2])
+    end = (p[0] + ENDPOINT_DISTANCE * r[2], p[1] + ENDPOINT_DISTANCE * r[5], p[2] + ENDPOINT_DISTANCE * r[8])
+    return elbow, end
+
+
+def safety_defaults() -> dict[str, int]:
+    """Power-up values of the safety puck (wiki defaults, p3util; spec §4.5, §7.1)."""
+    return {
+        "MODE": SafetyMode.IDLE,
+        "GRPA": Group.LOWER_WAM,
+        "GRPB": Group.UPPER_WAM,
+        "GRPC": Group.MOTOR_POSITION,
+        "ZERO": 0,
+        "VL1": 2048,
+        "VL2": 4096,
+        "TL1": 4731,
+        "TL2": 5204,
+        "VOLTL1": 36,
+        "VOLTL2": 30,
+        "VOLTH1": 54,
+        "VOLTH2": 57,
+        "VBUS": 48,
+        "VNOM": 48,
+        "TEMP": 30,
+        "OTEMP": 60,
+        "IFAULT": 0,
+    }
+
+
+class SafetyPuck(PuckFirmware):
+    """The safety board (node 10). See the module docstring for the rules it applies.
+
+    Attributes
+    ----------
+    speed : float
+        Last computed Cartesian speed [m/s].
+    max_torque : int
+        Largest |packed torque| heard since the last pendant press (puck units).
+    events : list of tuple
+        ``(sim_time, kind, detail)`` for faults, E-stops and pendant presses.
+    """
+
+    def __init__(self, *, server: SimServer | None = None, auto_activate: bool = False):
+        self.auto_activate = auto_activate
+        self.events: list[tuple[float, str, str]] = []
+        self._reset_monitor()
+        super().__init__(
+            10,
+            role=Role.SAFETY,
+            version=SAFETY_VERSION,
+            defaults=safety_defaults(),
+            status=Status.READY,
+            server=server,
+        )
+        self.write_callbacks.update(
+            MODE=self._write_mode, ZERO=self._write_zero, IFAULT=self._write_ifault, PEN=self._write_readonly
+        )
+        self.read_callbacks.update(PEN=self.pen)
+        self.overheard = 0
+
+    def _reset_monitor(self) -> None:
+        self.status_vel = SAFE
+        self.status_torque = SAFE
+        self.status_hb = SAFE
+        self._torque_warn = {1: False, 2: False}
+        self.speed = 0.0
+        self.max_torque = 0
+        self._counts: list[int | None] = [None] * 7
+        self._heard = 0
+        self._unwrapped: list[int] = [0] * 7
+        self._prev_pts: tuple | None = None
+        self._prev_t = 0.0
+        self._last_pos_t: float | None = None
+        self._hb_armed = False
+        self._vfault_t: float | None = None
+        self._auto_count = 0
+        self._auto_armed = False
+        self._button: str | None = None
+        self._button_until = 0.0
+
+    def power_on(self, status: int = Status.READY) -> None:
+        super().power_on(status)
+        self._reset_monitor()
+
+    # ------------------------------------------------------------------ helpers
+
+    def _now(self) -> float:
+        return self.server.sim_time if self.server is not None else 0.0
+
+    def _log(self, kind: str, detail: str = "") -> None:
+        self.events.append((self._now(), kind, detail))
+        if self.server is not None:
+            self.server.log_event(kind, detail)
+
+    @property
+    def mode(self) -> int:
+        return self.values["MODE"]
+
+    def _arm(self):
+        return self.server.arm_pucks if self.server is not None else ()
+
+    # ------------------------------------------------------------------ MODE transitions
+
+    def _write_mode(self, value: int) -> None:
+        current = self.values["MODE"]
+        if value >= current or value < 0:
+            return  # software may only lower the mode
+        if value == SafetyMode.ESTOP:
+            self.estop("software MODE := ESTOP")
+        else:
+            self._go_idle()
+
+    def _go_idle(self) -> None:
+        self.values["MODE"] = SafetyMode.IDLE
+        self._hb_armed = False
+        for p in self._arm():
+            if p.ready:
+                p._set_mode(MotorMode.IDLE)
+
+    def estop(self, reason: str = "E-stop") -> None:
+        """Enter E-stop: arm pucks lose power, ZERO is cleared."""
+        self.values["MODE"] = SafetyMode.ESTOP
+        self.values["ZERO"] = 0
+        self._auto_armed = False
+        self._hb_armed = False
+        self._vfault_t = None
+        for p in self._arm():
+            p.power_off()
+        self._counts = [None] * 7
+        self._heard = 0
+        self._prev_pts = None
+        self._log("estop", reason)
+
+    def fault(self, code: str, detail: str) -> None:
+        """A safety fault while ACTIVE: drop to IDLE, arm pucks IDLE, latch the status."""
+        if code == "velocity":
+            self.status_vel = FAULT
+        elif code == "torque":
+            self.status_torque = FAULT
+        elif code == "heartbeat":
+            self.status_hb = FAULT
+        self._log("fault", f"{code}: {detail}")
+        self._go_idle()
+
+    def press(self, button: str) -> None:
+        """The user presses a pendant button: ``shift_idle``, ``shift_activate`` or ``estop``."""
+        if button not in BUTTONS:
+            raise ValueError(f"unknown pendant button {button!r}; use one of {BUTTONS}")
+        self._button = button
+        self._button_until = time.monotonic() + BUTTON_SHOW_S
+        self._log("pendant", button)
+        mode = self.values["MODE"]
+        if button == "estop":
+            if mode != SafetyMode.ESTOP:
+                self.estop("pendant E-stop")
+            return
+        if button == "shift_idle":
+            self._clear_faults()
+            if mode == SafetyMode.ESTOP:
+                self.values["MODE"] = SafetyMode.IDLE
+                for p in self._arm():
+                    p.power_on(Status.RESET)
+                    p.on_reboot()
+            elif mode == SafetyMode.ACTIVE:
+                self._go_idle()
+            return
+        # shift_activate
+        if mode != SafetyMode.IDLE:
+            return  # from E-stop the user must shift-idle first
+        self._clear_faults()
+        self.values["MODE"] = SafetyMode.ACTIVE
+        self._hb_armed = False
+        self._auto_armed = False
+        for p in self._arm():
+            if p.ready:
+                p._set_mode(MotorMode.TORQUE)
+
+    def _clear_faults(self) -> None:
+        self.status_vel = SAFE
+        self.status_torque = SAFE
+        self.status_hb = SAFE
+        self._vfault_t = None
+        self.max_torque = 0
+
+    # ------------------------------------------------------------------ plain properties
+
+    def _write_zero(self, value: int) -> None:
+        old = self.values.get("ZERO", 0)
+        self.values["ZERO"] = value
+        if value == 1 and old != 1 and self.auto_activate:
+            self._auto_armed = True
+            self._auto_count = 0
+
+    def _write_ifault(self, value: int) -> None:
+        self.values["IFAULT"] = max(0, value)
+
+    def pen(self) -> int:
+        """The PEN bit field (spec §4.5)."""
+        mode = self.values["MODE"]
+        vel = self.status_vel if self.status_vel == FAULT else (WARNING if self._vel_warn else SAFE)
+        tq = self.status_torque
+        if tq != FAULT and (self._torque_warn[1] or self._torque_warn[2]):
+            tq = WARNING
+        word = (1 << vel) | ((1 << tq) << 3) | ((1 << SAFE) << 6) | ((1 << self.status_hb) << 9) | ((1 << SAFE) << 12)
+        if mode == SafetyMode.ESTOP:
+            disp = "E"
+        elif self.status_hb == FAULT:
+            disp = "H"
+        elif FAULT in (self.status_vel, self.status_torque):
+            disp = "L"
+        else:
+            disp = "0"
+        word |= _DISPLAY[disp] << 16
+        if mode == SafetyMode.IDLE:
+            word |= 1 << 24
+        elif mode == SafetyMode.ACTIVE:
+            word |= 1 << 25
+        button = self._button if time.monotonic() < self._button_until else None
+        word |= _BUTTON_BITS[button] << 26
+        return word
+
+    _vel_warn = False
+
+    # ------------------------------------------------------------------ what it overhears
+
+    def on_packed_torques(self, group: int, values: tuple[int, int, int, int]) -> None:
+        if group not in (1, 2):
+            return
+        tl1 = self.values.get("TL1", 0)
+        tl2 = self.values.get("TL2", 0)
+        peak = max(abs(values[0]), abs(values[1]), abs(values[2]), abs(values[3]))
+        if peak > self.max_torque:
+            self.max_torque = peak
+        self._torque_warn[group] = tl1 > 0 and peak > tl1
+        if tl2 > 0 and peak > tl2 and self.values["MODE"] == SafetyMode.ACTIVE:
+            self.fault("torque", f"|T| = {peak} > TL2 = {tl2} on group {group}")
+
+    def overhear(self, src: int, group: int, data: bytes) -> None:
+        if group != Group.MOTOR_POSITION or not 1 <= src <= 7 or len(data) not in (3, 6):
+            return
+        self.overheard += 1
+        t = self._now()
+        self._last_pos_t = t
+        if self.values["MODE"] == SafetyMode.ACTIVE:
+            self._hb_armed = True
+        raw = ((data[0] & 0x3F) << 16) | (data[1] << 8) | data[2]
+        if raw & 0x200000:
+            raw -= 1 << 22
+        i = src - 1
+        prev = self._counts[i]
+        self._counts[i] = raw
+        self._unwrapped[i] = raw if prev is None else self._unwrapped[i] + _wrap22(raw - prev)
+        self._heard |= 1 << i
+        if self._heard == 0x7F:
+            self._heard = 0
+            self._sample(t)
+
+    def _sample(self, t: float) -> None:
+        u = self._unwrapped
+        m = [u[k] * _RAD_PER_COUNT for k in range(4)]
+        q = [sum(_M2JP4[r][c] * m[c] for c in range(4)) for r in range(4)]
+        pts = four_dof_points(q)
+        prev, prev_t = self._prev_pts, self._prev_t
+        if prev is not None and t <= prev_t:
+            return  # no simulated time passed since the last sample: nothing to learn
+        self._prev_pts, self._prev_t = pts, t
+        mode = self.values["MODE"]
+        if self._auto_armed and mode == SafetyMode.IDLE and self.values.get("ZERO", 0) == 1:
+            self._auto_count += 1
+            if self._auto_count >= AUTO_ACTIVATE_CYCLES:
+                self._auto_armed = False
+                self._log("auto_activate", f"after {AUTO_ACTIVATE_CYCLES} cycles with ZERO = 1")
+                self.press("shift_activate")
+                mode = self.values["MODE"]
+        if prev is None:
+            return
+        dt = t - prev_t
+        speed = max(math.dist(pts[0], prev[0]), math.dist(pts[1], prev[1])) / dt
+        if self.values.get("IFAULT", 0) > 0:
+            self.values["IFAULT"] -= 1
+            return
+        self.speed = speed
+        q412 = speed * 4096.0
+        vl1 = self.values.get("VL1", 0)
+        vl2 = self.values.get("VL2", 0)
+        self._vel_warn = vl1 > 0 and q412 > vl1
+        over = vl2 > 0 and q412 > vl2
+        if over and mode == SafetyMode.ACTIVE:
+            self._vfault_t = t
+            self.fault("velocity", f"{speed:.3f} m/s > VL2 = {vl2 / 4096:.3f} m/s")
+        elif self._vfault_t is not None:
+            if not over:
+                self._vfault_t = None
+            elif t - self._vfault_t >= ESCALATION_TIME:
+                self._vfault_t = None
+                self.estop(f"velocity still above VL2 {ESCALATION_TIME} s after the fault")
+
+    def tick(self, t: float) -> None:
+        """Called after every physics step: the heartbeat watch (simulated time)."""
+        if (
+            self._hb_armed
+            and self.values["MODE"] == SafetyMode.ACTIVE
+            and self._last_pos_t is not None
+            and t - self._last_pos_t > HEARTBEAT_TIMEOUT
+        ):
+            self._hb_armed = False
+            self.fault("heartbeat", f"no position replies for {(t - self._last_pos_t) * 1e3:.0f} ms")
+
+
+class Pendant:
+    """The WAM pendant, for tests and the auto-activate rule: ``press("shift_idle")`` etc."""
+
+    BUTTONS = BUTTONS
+
+    def __init__(self, safety: SafetyPuck, lock=None):
+        self._safety = safety
+        self._lock = lock
+
+    def press(self, button: str) -> None:
+        """Press ``shift_idle``, ``shift_activate`` or ``estop``.
+
+        Raises
+        ------
+        ValueError
+            For an unknown button.
+        """
+        if self._lock is None:
+            self._safety.press(button)
+        else:
+            with self._lock:
+                self._safety.press(button)
+
+    @property
+    def mode(self) -> SafetyMode:
+        """The safety MODE the pendant's lights show."""
+        return SafetyMode(self._safety.values["MODE"])

@@ -1,0 +1,167 @@
+"""Scene "bulb": a light bulb in a screw socket that comes loose after some turns
+(paper experiment 2), plus the bin it is carried to."""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+
+from sim_bus.physics import params as P
+from sim_bus.physics.scenes._base import Scene, add_bin, add_table
+
+__all__ = ["BulbScene"]
+
+
+class BulbScene(Scene):
+    """Bulb screwed into a socket on a post; helical coupling until a release turn count.
+
+    Mechanism (scripted joint coupling, not thread contact): a light *carrier* body
+    has a slide joint ``bulb_rise`` and a hinge ``bulb_turn`` about the socket axis (world
+    z), tied by a joint equality ``rise = pitch * turn / 2π`` (the thread) and with Coulomb
+    friction ``thread_friction`` on the hinge. The carrier weighs 1 kg with gravity
+    compensation (inertia without weight) so that MuJoCo's soft thread constraint is stiff
+    and the thread's solimp is near 1, so that MuJoCo's soft thread constraint is stiff
+    (armature would not do: the constraint softness uses the bodies' mass, not armature). The bulb itself is a free body *welded* to
+    the carrier while engaged, so the hand grips and turns a real free body. Unscrewing is
+    positive ``turn`` (counter-clockwise seen from above). When ``turn`` reaches
+    ``release_turns`` turns, the weld and the thread are switched off: the bulb is free, and
+    the socket's contact spring pushes it up with ``spring_force`` decaying linearly to zero
+    over ``spring_stroke`` of rise, so an upward force on the hand then accelerates it.
+
+    Options
+    -------
+    socket_pos : (x, y, z) [m]
+        Top of the socket (the bulb's seat), axis vertical.
+    pitch : float [m]
+        Thread pitch (E27: 3.629 mm).
+    release_turns : float or None
+        Turns until the bulb comes loose; None = seeded uniform in ``release_range``.
+    release_range : (float, float)
+    thread_friction : float [N·m]
+    spring_force : float [N]
+    spring_stroke : float [m]
+    bin : bool
+        Add the bin (drop target) at ``bin_pos``.
+    bin_pos : (x, y) [m]
+    """
+
+    name = "bulb"
+    models = ("a bulb (glass sphere r 3 cm on a neck, 40 g) welded to a screw carrier: "
+              "helical coupling rise = pitch·turn/2π while engaged, thread friction, "
+              "release after a (seeded random) number of turns, a socket spring push after "
+              "release; the socket post (collides with the robot only) and a bin.")
+    does_not_model = ("thread contact geometry, jamming, cross-threading, screwing the bulb "
+                      "back in after release, electrical contact, glass breaking; the bulb's "
+                      "base does not collide with the socket.")
+    default_options = {"socket_pos": (0.6, 0.0, 0.25), "pitch": 0.003629,
+                       "release_turns": None, "release_range": (1.5, 3.5),
+                       "thread_friction": 0.1, "spring_force": 3.0, "spring_stroke": 0.006,
+                       "bin": True, "bin_pos": (0.35, 0.55)}
+
+    def build(self, spec: mujoco.MjSpec) -> None:
+        add_table(spec)
+        o = self.options
+        rt = o["release_turns"]
+        if rt is None:
+            lo, hi = o["release_range"]
+            rt = float(self.rng.uniform(lo, hi))
+        self.release_turns = float(rt)
+        x, y, z = (float(v) for v in o["socket_pos"])
+        self.socket_top = np.array([x, y, z])
+        wb = spec.worldbody
+        post = wb.add_body(name="socket", pos=[x, y, 0])
+        for gname, size, pos in (("socket_post", [0.015, z / 2 - 0.015, 0], [0, 0, z / 2 - 0.015]),
+                                 ("socket_cup", [0.02, 0.015, 0], [0, 0, z - 0.015])):
+            g = post.add_geom(name=gname, type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=size,
+                              pos=pos, rgba=[0.3, 0.3, 0.3, 1])
+            g.contype, g.conaffinity = P.FIXTURE_CONTYPE, P.FIXTURE_CONAFFINITY
+        carrier = wb.add_body(name="bulb_carrier", pos=[x, y, z])
+        carrier.add_joint(name="bulb_rise", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, 0, 1],
+                          range=[-0.002, self.release_turns * o["pitch"] + 0.1])
+        carrier.add_joint(name="bulb_turn", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1],
+                          range=[-0.2, 2 * math.pi * (self.release_turns + 2)],
+                          frictionloss=o["thread_friction"], damping=[0.001, 0, 0])
+        cg = carrier.add_geom(name="bulb_carrier_geom", type=mujoco.mjtGeom.mjGEOM_SPHERE,
+                              size=[0.015, 0, 0], mass=1.0, rgba=[0, 0, 0, 0])
+        carrier.gravcomp = 1.0  # inertia without weight
+        cg.contype, cg.conaffinity = 0, 0
+        bulb = wb.add_body(name="bulb", pos=[x, y, z])
+        bulb.add_freejoint(name="bulb_free")
+        for gname, gt, size, pos, mass in (
+                ("bulb_base", mujoco.mjtGeom.mjGEOM_CYLINDER, [0.013, 0.01, 0], [0, 0, -0.01],
+                 0.01),
+                ("bulb_neck", mujoco.mjtGeom.mjGEOM_CYLINDER, [0.016, 0.015, 0],
+                 [0, 0, 0.015], 0.01),
+                ("bulb_glass", mujoco.mjtGeom.mjGEOM_SPHERE, [0.03, 0, 0], [0, 0, 0.058],
+                 0.02)):
+            g = bulb.add_geom(name=gname, type=gt, size=size, pos=pos, mass=mass,
+                              rgba=[0.95, 0.95, 0.8, 0.8])
+            g.contype, g.conaffinity = P.OBJECT_CONTYPE, P.OBJECT_CONAFFINITY
+            g.friction = [1.0, 0.01, 0.0001]
+        thread = spec.add_equality(type=mujoco.mjtEq.mjEQ_JOINT, name1="bulb_rise",
+                                   name2="bulb_turn", objtype=mujoco.mjtObj.mjOBJ_JOINT)
+        thread.name = "bulb_thread"
+        thread.solref = [0.005, 1.0]
+        # near-hard: MuJoCo's softness scales with the summed dof inverse weights of the
+        # two joints (dominated by the light turn dof), so push the impedance close to 1
+        thread.solimp = [0.9999, 0.9999, 0.001, 0.5, 2.0]
+        thread.data[:5] = [0.0, o["pitch"] / (2 * math.pi), 0.0, 0.0, 0.0]
+        weld = spec.add_equality(type=mujoco.mjtEq.mjEQ_WELD, name1="bulb",
+                                 name2="bulb_carrier", objtype=mujoco.mjtObj.mjOBJ_BODY)
+        weld.name = "bulb_weld"
+        # anchor 0, relpose = identity (bulb and carrier frames coincide), torquescale 1
+        # (the spec default anchor is (0, 1, 0): 1 m off -- always set it)
+        weld.data = np.array([0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1, 0], dtype=float)
+        weld.solref = [0.005, 1.0]
+        if o["bin"]:
+            add_bin(spec, o["bin_pos"])
+
+    def bind(self, world) -> None:
+        m = world.model
+        self._turn_q = int(m.jnt_qposadr[m.joint("bulb_turn").id])
+        self._rise_q = int(m.jnt_qposadr[m.joint("bulb_rise").id])
+        self._eq = [m.equality("bulb_thread").id, m.equality("bulb_weld").id]
+        self._bulb = m.body("bulb").id
+        self._bulb_z = int(m.jnt_qposadr[m.joint("bulb_free").id]) + 2
+        # spring force goes to qfrc_applied (free-joint z dof = world z), so it never
+        # overwrites a user's World.apply_external_wrench (xfrc_applied)
+        self._bulb_vz = int(m.jnt_dofadr[m.joint("bulb_free").id]) + 2
+
+    def reset(self, world) -> None:
+        world.data.eq_active[self._eq] = 1
+        self.engaged = True
+        self.released_at: float | None = None
+        self._z_release = 0.0
+        self.needs_step_hook = True
+
+    @property
+    def turns(self) -> float:
+        """Unscrewed turns so far (requires a bound world; see :meth:`state`)."""
+        raise AttributeError("use state(world)")
+
+    def state(self, world) -> dict:
+        """Return ``{"turns", "rise", "engaged", "release_turns", "released_at"}``."""
+        d = world.data
+        return {"turns": float(d.qpos[self._turn_q]) / (2 * math.pi),
+                "rise": float(d.qpos[self._rise_q]), "engaged": self.engaged,
+                "release_turns": self.release_turns, "released_at": self.released_at}
+
+    def after_step(self, world) -> None:
+        d = world.data
+        if self.engaged:
+            if d.qpos[self._turn_q] >= 2 * math.pi * self.release_turns:
+                d.eq_active[self._eq] = 0
+                self.engaged = False
+                self.released_at = float(d.time)
+                self._z_release = float(d.qpos[self._bulb_z])
+            return
+        dz = float(d.qpos[self._bulb_z]) - self._z_release
+        o = self.options
+        if dz < o["spring_stroke"]:
+            d.qfrc_applied[self._bulb_vz] = o["spring_force"] * (1 - max(dz, 0.0) /
+                                                                 o["spring_stroke"])
+        else:
+            d.qfrc_applied[self._bulb_vz] = 0.0
+            self.needs_step_hook = False

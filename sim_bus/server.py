@@ -1,0 +1,714 @@
+"""The emulator's server: binds the emulated pucks to a CAN bus, with one of two clocks.
+
+::
+
+    with SimServer("virtual:wam", lockstep=True, seed=1) as server:
+        ...  # a driver on virtual:wam discovers, wakes, zeroes and torques the simulated WAM
+
+Receive path
+    One thread reads the bus. Each host frame is decoded once with :mod:`wamctl.puck.codec`
+    and dispatched through precomputed tables (node id → puck, group → member pucks, rebuilt
+    only when a GRPA/B/C changes). Replies go out on the same bus; frames a puck sends to a
+    group are also *overheard* by the other members of that group (the safety puck listens to
+    group 3), as on a real bus. Pucks never send unasked frames.
+
+Clocks
+    *Real time* (``lockstep=False``): physics runs on its own thread, one step per
+    ``physics_dt`` to absolute deadlines, sleeping in between (a busy thread would ruin the
+    driver's timing, see ``shared/notes/transport_and_timing.md``). *Lockstep*
+    (``lockstep=True``): **each GET P addressed to group 4 first advances physics by exactly
+    one control period with the torques latched so far, then the pucks answer** (INTERFACES.md
+    "LOCKSTEP RULE"). Simulated time then moves only with the driver's ticks: deterministic,
+    as fast as the CPU allows, in one process or across two.
+
+Threads and the World
+    Only one thread ever steps the World (the physics thread in real time, the receive thread
+    — or whoever calls :meth:`SimServer.advance` — in lockstep; ownership is handed over
+    explicitly). The pucks never touch the World: after each step the server copies the
+    motor-side state into small :class:`~sim_bus.firmware.motor.Plant` objects, and before the
+    next step it applies the torques the pucks left there. Everything that touches pucks or the
+    World holds :attr:`SimServer.lock`, briefly.
+
+Timing rules (documented for the drivers, see ``sim_bus/README.md``)
+    * Wake: after SET STAT := 2 a puck drops off the bus for :attr:`SimServer.wake_delay`
+      (default 30 ms of *wall-clock* time, in both modes), then answers READY.
+    * Safety velocity, heartbeat, escalation and the auto-activate count use *simulated* time.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+import time
+from collections import Counter
+from collections.abc import Iterable
+from typing import Any
+
+import can
+import numpy as np
+
+from wamctl.bus import open_bus
+from wamctl.errors import ProtocolError
+from wamctl.puck import codec
+from wamctl.puck.ids import ARM_IDS, HAND_IDS, SAFETY_ID, Group
+from wamctl.puck.properties import MotorMode, SafetyMode, Status
+
+from sim_bus.faults import DelayedSender, FaultInjector
+from sim_bus.firmware.base import Frame, PuckFirmware
+from sim_bus.firmware.ft import ForceTorquePuck
+from sim_bus.firmware.hand import HandPuck
+from sim_bus.firmware.motor import ArmPuck, Plant
+from sim_bus.firmware.safety import Pendant, SafetyPuck
+
+__all__ = ["DEFAULT_WAKE_DELAY", "RemoteBridge", "SimServer", "check_period"]
+
+log = logging.getLogger(__name__)
+
+#: Wall-clock time a puck stays off the bus after SET STAT := 2 [s].
+DEFAULT_WAKE_DELAY = 0.030
+_PROP_P = codec.PROP_P
+_TORQUE_HEADER = codec.TORQUE_HEADER
+_LIBBARRETT_HAND_HEADER = 0xFB  # spec §6.7
+
+
+def check_period(control_period: float, physics_dt: float) -> int:
+    """Physics steps per control period; the period must be an integer multiple of the step.
+
+    Tolerates float rounding (0.003 / 0.001 = 2.9999999999999996 → 3), nothing more.
+
+    Raises
+    ------
+    ValueError
+        If either is not positive and finite, or the ratio is not an integer.
+    """
+    for name, v in (("control_period", control_period), ("physics_dt", physics_dt)):
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            raise ValueError(f"{name} must be a positive number of seconds, got {v!r}")
+    ratio = control_period / physics_dt
+    n = round(ratio)
+    if n < 1 or abs(ratio - n) > 1e-9 * max(1.0, ratio):
+        raise ValueError(
+            f"control_period {control_period!r} s is not an integer multiple of physics_dt "
+            f"{physics_dt!r} s (ratio {ratio!r})"
+        )
+    return int(n)
+
+
+class SimServer:
+    """The simulated WAM + BarrettHand on a CAN bus.
+
+    Parameters
+    ----------
+    bus : str or can.BusABC
+        ``"virtual:NAME"`` (or any :func:`wamctl.bus.open_bus` spec) — the server opens and
+        closes it — or an open bus, which the server uses but does not close.
+    scene : str
+        Scene name for :class:`sim_bus.physics.World`.
+    lockstep : bool
+        Lockstep clock (see the module docstring) instead of real time.
+    control_period : float
+        Simulated time one GET P to group 4 advances in lockstep [s].
+    physics_dt : float
+        Physics step [s]; ``control_period`` must be an integer multiple of it.
+    seed : int
+        Seeds the World, the encoder offsets and the fault injector.
+    hand : bool
+        Emulate the BH8-280 (pucks 11-14).
+    ft : bool
+        Emulate the wrist F/T sensor (puck 8).
+    auto_activate : bool
+        Press Shift+Activate automatically once the driver has zeroed the arm and runs its
+        loop (rule in :mod:`sim_bus.firmware.safety`).
+    faults : FaultInjector, optional
+        Default: a fresh, inactive injector seeded from ``seed``.
+    wake_delay : float
+        Wall-clock drop-off after SET STAT := 2 [s].
+    world : object, optional
+        A ready World (or a stand-in with the same motor-side API) instead of building one.
+
+    Raises
+    ------
+    ValueError
+        If ``control_period`` is not an integer multiple of ``physics_dt``.
+
+    Attributes
+    ----------
+    world : sim_bus.physics.World
+    pucks : dict of int to PuckFirmware
+    safety : SafetyPuck
+    pendant : Pendant
+    faults : FaultInjector
+    lock : threading.RLock
+        Held while pucks or the World are touched; hold it to inspect them from a test.
+    events : list of tuple
+        ``(sim_time, kind, detail)``: faults, E-stops, pendant presses, auto-activation.
+    stats : collections.Counter
+        ``frames_in``, ``frames_out``, ``ticks``, ``bad_frames``, ``handler_errors``, ...
+    """
+
+    def __init__(
+        self,
+        bus: str | can.BusABC = "virtual:wamctl-sim",
+        *,
+        scene: str = "empty",
+        lockstep: bool = False,
+        control_period: float = 0.002,
+        physics_dt: float = 0.001,
+        seed: int = 0,
+        hand: bool = True,
+        ft: bool = False,
+        auto_activate: bool = True,
+        faults: FaultInjector | None = None,
+        wake_delay: float = DEFAULT_WAKE_DELAY,
+        world: Any = None,
+    ):
+        self.substeps = check_period(control_period, physics_dt)
+        self.control_period = float(control_period)
+        self.physics_dt = float(physics_dt)
+        self.lockstep = bool(lockstep)
+        self.seed = int(seed)
+        self.scene = scene
+        self.has_hand = bool(hand)
+        self.has_ft = bool(ft)
+        self.wake_delay = float(wake_delay)
+        self.lock = threading.RLock()
+        self.events: list[tuple[float, str, str]] = []
+        self.stats: Counter[str] = Counter()
+        self.error: BaseException | None = None
+        self._bus_spec = bus if isinstance(bus, str) else None
+        self._bus: can.BusABC | None = None if isinstance(bus, str) else bus
+        self._owns_bus = isinstance(bus, str)
+        self._power_cycles: Counter[int] = Counter()
+        self._steps = 0
+        self._owner: int | None = None
+        self._stop = threading.Event()
+        self._threads: list[threading.Thread] = []
+        self._started = False
+        self._delayed: DelayedSender | None = None
+        self._fast_virtual = False
+
+        if world is None:
+            from sim_bus.physics import World
+
+            world = World(scene, seed=seed, timestep=physics_dt, hand=hand, ft=ft)
+        self.world = world
+
+        # motor-side snapshots the pucks read and write
+        self.arm_plant = Plant(7)
+        self.hand_plant = Plant(4)
+        self.secondary_plant = Plant(3)
+        self.strain = [0.0, 0.0, 0.0]
+        self.ft_wrench = [0.0] * 6
+        self.ft_accel = [0.0] * 3
+        self._buf7 = np.empty(7)
+        self._buf7v = np.empty(7)
+        self._buf4 = np.empty(4)
+        self._buf3 = np.empty(3)
+        self._buf6 = np.empty(6)
+        self._hand_prev: list[float] | None = None
+        self._hand_prev_t = 0.0
+
+        self.faults = faults if faults is not None else FaultInjector(seed=self.seed + 7919)
+        self.faults.attach(self)
+
+        pucks: dict[int, PuckFirmware] = {}
+        self.arm_pucks: tuple[ArmPuck, ...] = tuple(
+            ArmPuck(i, plant=self.arm_plant, server=self, physics_dt=physics_dt) for i in ARM_IDS
+        )
+        for p in self.arm_pucks:
+            pucks[p.id] = p
+        self.safety = SafetyPuck(server=self, auto_activate=auto_activate)
+        pucks[SAFETY_ID] = self.safety
+        self.hand_pucks: tuple[HandPuck, ...] = ()
+        if hand:
+            self.hand_pucks = tuple(
+                HandPuck(
+                    i, plant=self.hand_plant, secondary=self.secondary_plant, strain=self.strain,
+                    server=self, physics_dt=physics_dt,
+                )
+                for i in HAND_IDS
+            )
+            for p in self.hand_pucks:
+                pucks[p.id] = p
+        self.ft_puck: ForceTorquePuck | None = None
+        if ft:
+            self.ft_puck = ForceTorquePuck(wrench=self.ft_wrench, accel=self.ft_accel, server=self)
+            pucks[8] = self.ft_puck
+        self.pucks = dict(sorted(pucks.items()))
+        self.pendant = Pendant(self.safety, self.lock)
+
+        self._nodes: dict[int, tuple[PuckFirmware, ...]] = {}
+        self._members: list[tuple[PuckFirmware, ...]] = [()] * 32
+        self._routes_dirty = True
+        self._controlled: tuple[PuckFirmware, ...] = ()
+        self._braking: tuple[ArmPuck, ...] = ()
+        self._arm_tau_sent: list[float] | None = None
+        self._hand_tau_sent: list[float] | None = None
+        self._control_dirty = True
+        self._refresh_state()
+
+    # ------------------------------------------------------------------ public API
+
+    @property
+    def sim_time(self) -> float:
+        """Simulated time [s] (physics steps × physics_dt)."""
+        return self._steps * self.physics_dt
+
+    @property
+    def bus(self) -> can.BusABC | None:
+        """The bus the pucks are on (``None`` before :meth:`start` when given a spec)."""
+        return self._bus
+
+    @property
+    def channel(self) -> str | None:
+        """The bus spec given (``"virtual:NAME"``), if any."""
+        return self._bus_spec
+
+    def start(self) -> SimServer:
+        """Open the bus (if given a spec) and start the receive (and physics) threads."""
+        if self._started:
+            return self
+        if self._bus is None:
+            assert self._bus_spec is not None
+            self._bus = open_bus(self._bus_spec)
+        self._fast_virtual = _is_plain_virtual(self._bus)
+        self._stop.clear()
+        rx = threading.Thread(target=self._rx_loop, name="sim-rx", daemon=True)
+        self._threads = [rx]
+        if not self.lockstep:
+            self._threads.append(threading.Thread(target=self._physics_loop, name="sim-physics", daemon=True))
+        self._started = True
+        for t in self._threads:
+            t.start()
+        return self
+
+    def stop(self) -> None:
+        """Stop the threads and close the bus if the server opened it. Idempotent."""
+        if not self._started:
+            return
+        self._stop.set()
+        for t in self._threads:
+            if t is not threading.current_thread():
+                t.join(timeout=2.0)
+        self._threads = []
+        if self._delayed is not None:
+            self._delayed.close()
+            self._delayed = None
+        if self._owns_bus and self._bus is not None:
+            try:
+                self._bus.shutdown()
+            except Exception:  # already closed / remote gone
+                pass
+            self._bus = None
+        self._started = False
+
+    def __enter__(self) -> SimServer:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    @property
+    def running(self) -> bool:
+        return self._started and all(t.is_alive() for t in self._threads)
+
+    def check(self) -> None:
+        """Re-raise the error that stopped the simulation (physics divergence, dead bus)."""
+        if self.error is not None:
+            raise self.error
+
+    def advance(self, periods: int = 1) -> None:
+        """Advance physics by ``periods`` control periods now (lockstep helper for tests).
+
+        The pucks' controllers and the safety timers run as for a GET P tick, but no frame is
+        sent or answered.
+        """
+        with self.lock:
+            for _ in range(int(periods)):
+                self._advance(self.substeps)
+
+    def log_event(self, kind: str, detail: str = "") -> None:
+        """Record an event (the firmware calls this)."""
+        self.events.append((self.sim_time, kind, detail))
+        log.info("sim t=%.3f %s %s", self.sim_time, kind, detail)
+
+    def rng_for(self, puck_id: int) -> np.random.Generator:
+        """A generator for puck ``puck_id``'s next power-up (seeded, distinct per power cycle)."""
+        n = self._power_cycles[puck_id]
+        self._power_cycles[puck_id] += 1
+        return np.random.default_rng(np.random.SeedSequence([self.seed, puck_id, n]))
+
+    def invalidate_routes(self) -> None:
+        """A GRPA/B/C changed: rebuild the group tables before the next frame."""
+        self._routes_dirty = True
+
+    def invalidate_control(self) -> None:
+        """A puck's need for per-step control changed."""
+        self._control_dirty = True
+
+    def snapshot(self) -> dict[str, Any]:
+        """A JSON-friendly summary (modes, counts, safety state)."""
+        with self.lock:
+            return {
+                "sim_time": self.sim_time,
+                "lockstep": self.lockstep,
+                "safety_mode": SafetyMode(self.safety.values["MODE"]).name,
+                "zero": self.safety.values.get("ZERO", 0),
+                "pucks": {
+                    pid: {
+                        "stat": Status(p.values["STAT"]).name if p.powered else "OFF",
+                        "mode": p.values.get("MODE", 0),
+                    }
+                    for pid, p in self.pucks.items()
+                },
+                "stats": dict(self.stats),
+            }
+
+    # ------------------------------------------------------------------ routing tables
+
+    def _build_routes(self) -> None:
+        members: list[list[PuckFirmware]] = [[] for _ in range(32)]
+        nodes: dict[int, tuple[PuckFirmware, ...]] = {}
+        for pid, p in self.pucks.items():
+            nodes[pid] = (p,)
+            for g in sorted(set(p.groups)):
+                members[g].append(p)
+        self._members = [tuple(m) for m in members]
+        self._nodes = nodes
+        self._routes_dirty = False
+
+    def _build_control(self) -> None:
+        self._controlled = tuple(p for p in self.pucks.values() if p.needs_control)
+        self._braking = tuple(p for p in self.arm_pucks if p.braking)
+        self._control_dirty = False
+
+    def _push_torques(self) -> None:
+        arm = self.arm_plant.tau
+        if arm != self._arm_tau_sent:
+            self.world.set_arm_motor_torques(arm)
+            self._arm_tau_sent = list(arm)
+        if self.has_hand:
+            hand = self.hand_plant.tau
+            if hand != self._hand_tau_sent:
+                self.world.set_hand_motor_torques(hand)
+                self._hand_tau_sent = list(hand)
+
+    # ------------------------------------------------------------------ physics
+
+    def _refresh_state(self) -> None:
+        w = self.world
+        ap = self.arm_plant
+        ap.q = w.arm_motor_positions(out=self._buf7).tolist()
+        ap.qd = w.arm_motor_velocities(out=self._buf7v).tolist()
+        ap.version += 1
+        if self.has_hand:
+            hp = self.hand_plant
+            q = w.hand_motor_positions(out=self._buf4).tolist()
+            t = self.sim_time
+            prev = self._hand_prev
+            if prev is not None and t > self._hand_prev_t:
+                inv = 1.0 / (t - self._hand_prev_t)
+                hp.qd = [(a - b) * inv for a, b in zip(q, prev)]
+            self._hand_prev, self._hand_prev_t = q, t
+            hp.q = q
+            hp.version += 1
+            self.secondary_plant.q = w.hand_secondary_positions(out=self._buf3).tolist()
+            self.strain[:] = w.fingertip_torques(out=self._buf3).tolist()
+        if self.has_ft:
+            self.ft_wrench[:] = w.ft_wrench(out=self._buf6).tolist()
+            self.ft_accel[:] = w.ft_accel(out=self._buf3).tolist()
+
+    def _advance(self, n: int) -> None:
+        """``n`` physics steps (caller holds the lock)."""
+        if self.error is not None:
+            return
+        ident = threading.get_ident()
+        if self._owner != ident:
+            if hasattr(self.world, "bind_thread"):
+                self.world.bind_thread()
+            self._owner = ident
+        if self._control_dirty:
+            self._build_control()
+        w = self.world
+        dt = self.physics_dt
+        try:
+            for p in self._braking:
+                p.brake_torque()
+            controlled = self._controlled
+            if not controlled:
+                self._push_torques()
+                w.step(n)
+                self._steps += n
+                self._refresh_state()
+            else:
+                for _ in range(n):
+                    t = self.sim_time
+                    for p in controlled:
+                        p.control(t, dt)
+                    self._push_torques()
+                    w.step(1)
+                    self._steps += 1
+                    self._refresh_state()
+                    if self._control_dirty:
+                        self._build_control()
+                        controlled = self._controlled
+            self.safety.tick(self.sim_time)
+        except Exception as exc:  # PhysicsDivergence and friends: stop the world, keep the error
+            self.error = exc
+            self.log_event("error", f"{type(exc).__name__}: {exc}")
+            log.error("simulation stopped: %s", exc)
+
+    def _physics_loop(self) -> None:
+        dt = self.physics_dt
+        deadline = time.monotonic()
+        sleep = time.sleep
+        monotonic = time.monotonic
+        while not self._stop.is_set():
+            with self.lock:
+                self._advance(1)
+            deadline += dt
+            now = monotonic()
+            wait = deadline - now
+            if wait > 0:
+                sleep(wait)
+            elif wait < -0.05:  # far behind (host stall): drop the lost time, don't sprint
+                self.stats["physics_overruns"] += 1
+                deadline = now
+
+    # ------------------------------------------------------------------ receive path
+
+    def _rx_loop(self) -> None:
+        bus = self._bus
+        assert bus is not None
+        stop = self._stop
+        handle = self._handle
+        while not stop.is_set():
+            try:
+                msg = bus.recv(timeout=0.05)
+            except Exception as exc:
+                if not stop.is_set():
+                    self.error = exc
+                    log.error("sim receive thread stopped: %s", exc)
+                return
+            if msg is None:
+                continue
+            try:
+                handle(msg)
+            except Exception as exc:  # a bug in a handler must not kill the bus
+                self.stats["handler_errors"] += 1
+                self.error = self.error or exc
+                log.exception("sim: handler failed on %s", msg)
+
+    def _handle(self, msg: can.Message) -> None:
+        self.stats["frames_in"] += 1
+        if msg.is_error_frame or msg.is_remote_frame or msg.is_extended_id:
+            self.stats["ignored_frames"] += 1
+            return
+        aid = msg.arbitration_id
+        if aid > 0x7FF:
+            self.stats["bad_frames"] += 1
+            return
+        if self._routes_dirty:
+            self._build_routes()
+        src = (aid >> 5) & 0x1F
+        dst = aid & 0x1F
+        is_group = aid & 0x400
+        data = msg.data
+        faults = self.faults
+        if src != 0:
+            # a frame from a puck (another emulator, garbage): group members overhear it
+            if is_group:
+                with self.lock:
+                    for p in self._members[dst]:
+                        if p.id != src and p.online:
+                            p.overhear(src, dst, bytes(data))
+            return
+        targets = self._members[dst] if is_group else self._nodes.get(dst, ())
+        n = len(data)
+        out: list[Frame] = []
+        silent = faults.silent
+        with self.lock:
+            if n == 1:
+                prop = data[0]
+                if prop & 0x80:
+                    self.stats["bad_frames"] += 1
+                    return
+                if is_group and dst == Group.WAM and prop == _PROP_P:
+                    self.stats["ticks"] += 1
+                    if self.lockstep:
+                        self._advance(self.substeps)
+                for p in targets:
+                    if p.online and p.id not in silent:
+                        out += p.on_get(prop)
+            elif n == 8 and data[0] == _TORQUE_HEADER:
+                if is_group:
+                    values = codec.unpack_torques(bytes(data))
+                    for p in targets:
+                        if p.online and p.id not in silent:
+                            p.on_packed_torques(dst, values)
+                else:
+                    self.stats["bad_frames"] += 1
+            elif n == 4 or n == 6:
+                try:
+                    prop, value = codec.decode_set(bytes(data))
+                except ProtocolError:
+                    self.stats["bad_frames"] += 1
+                    return
+                for p in targets:
+                    if p.online and p.id not in silent:
+                        out += p.on_set(prop, value)
+            else:
+                if n == 8 and data[0] == _LIBBARRETT_HAND_HEADER:
+                    self.stats["bad_torque_header"] += 1
+                else:
+                    self.stats["bad_frames"] += 1
+                return
+            if out:
+                out = self._overhear_all(out)
+        if out:
+            self._send_frames(out)
+        if faults.garbage_rate and faults.maybe_garbage():
+            faults.inject_garbage(1)
+
+    def _overhear_all(self, frames: list[Frame]) -> list[Frame]:
+        """Apply the drop fault, let group members overhear what is really sent (lock held)."""
+        faults = self.faults
+        kept = frames
+        if faults.drop_rate:
+            kept = [f for f in frames if not faults.drop()]
+        members = self._members
+        for aid, data in kept:
+            src = (aid >> 5) & 0x1F
+            g = aid & 0x1F
+            for p in members[g]:
+                if p.id != src and p.online:
+                    p.overhear(src, g, data)
+        return kept
+
+    def _send_frames(self, frames: Iterable[Frame]) -> None:
+        faults = self.faults
+        delayed = faults.latency or faults.jitter
+        for aid, data in frames:
+            msg = can.Message(arbitration_id=aid, data=data, is_extended_id=False, check=False)
+            if delayed:
+                if self._delayed is None:
+                    self._delayed = DelayedSender(self._raw_send)
+                faults.delayed += 1
+                self._delayed.submit(msg, faults.delay())
+            else:
+                self._raw_send(msg)
+
+    def _raw_send(self, msg: can.Message) -> None:
+        bus = self._bus
+        if bus is None:
+            return
+        try:
+            if self._fast_virtual:
+                self._virtual_send(bus, msg)
+            else:
+                bus.send(msg, timeout=0.1)
+            self.stats["frames_out"] += 1
+        except Exception as exc:
+            if not self._stop.is_set():
+                self.stats["send_errors"] += 1
+                log.warning("sim: send of %#05x failed: %s", msg.arbitration_id, exc)
+
+    @staticmethod
+    def _virtual_send(bus: Any, msg: can.Message) -> None:
+        """python-can ``virtual`` send without its per-receiver ``deepcopy`` (6-7 µs each).
+
+        Same semantics as :meth:`can.interfaces.virtual.VirtualBus.send` (python-can 4.6):
+        every other bus on the channel gets its own :class:`can.Message`, stamped now. Used
+        only when the bus is a VirtualBus with the expected internals (checked at start).
+        """
+        if not bus._open:
+            raise can.CanOperationError("Cannot operate on a closed bus")
+        ts = time.time()
+        own = bus.queue
+        aid, data, chan = msg.arbitration_id, msg.data, bus.channel_id
+        for q in bus.channel:
+            if q is own:
+                continue
+            q.put(
+                can.Message(
+                    timestamp=ts, arbitration_id=aid, is_extended_id=False, data=data,
+                    channel=chan, is_rx=True, check=False,
+                ),
+                block=True,
+                timeout=0.1,
+            )
+
+    def _unstick(self, pid: int) -> None:
+        p = self.pucks.get(pid)
+        if p is not None and hasattr(p, "unstick"):
+            p.unstick()
+
+    # ------------------------------------------------------------------ conveniences for tests
+
+    def arm_ready(self) -> bool:
+        """All arm pucks READY."""
+        return all(p.ready for p in self.arm_pucks)
+
+    def arm_modes(self) -> list[int]:
+        """MODE of each arm puck (IDLE for an unpowered puck)."""
+        return [p.values.get("MODE", MotorMode.IDLE) if p.powered else MotorMode.IDLE for p in self.arm_pucks]
+
+
+def _is_plain_virtual(bus: can.BusABC) -> bool:
+    """Whether ``bus`` is python-can's VirtualBus with the internals the fast send relies on."""
+    try:
+        from can.interfaces.virtual import VirtualBus
+    except ImportError:  # pragma: no cover
+        return False
+    return (
+        type(bus) is VirtualBus
+        and not bus.receive_own_messages
+        and all(hasattr(bus, a) for a in ("queue", "channel", "channel_id", "_open"))
+    )
+
+
+class RemoteBridge:
+    """An embedded python-can-remote server on 127.0.0.1 for a ``virtual`` channel.
+
+    Other processes then reach the simulated bus with
+    ``open_bus("remote:ws://127.0.0.1:PORT/")``. python-can-remote has no authentication:
+    only loopback is allowed here.
+
+    Parameters
+    ----------
+    channel : str
+        The virtual channel name (without ``virtual:``).
+    port : int
+        TCP port, 0 for a free one (see :attr:`port`).
+    host : str
+        Must be a loopback address.
+    """
+
+    def __init__(self, channel: str, port: int = 0, host: str = "127.0.0.1"):
+        if host not in ("127.0.0.1", "localhost", "::1"):
+            raise ValueError(f"the remote bridge only binds loopback addresses, got {host!r}")
+        from can_remote import RemoteServer
+
+        self._server = RemoteServer(host, port, interface="virtual", channel=channel)
+        self.host = host
+        self.port = int(self._server.server_address[1])
+        self._thread = threading.Thread(target=self._server.serve_forever, name="sim-remote", daemon=True)
+
+    @property
+    def url(self) -> str:
+        return f"ws://{self.host}:{self.port}/"
+
+    def start(self) -> RemoteBridge:
+        self._thread.start()
+        return self
+
+    def close(self) -> None:
+        self._server.shutdown()
+        self._server.server_close()
+        for client in list(getattr(self._server, "clients", [])):
+            try:
+                client.running = False
+            except Exception:
+                pass
+        self._thread.join(timeout=2.0)

@@ -1,0 +1,135 @@
+"""``wamctl gravity-comp``: float the arm in gravity compensation (teach mode without recording).
+
+The control loop starts at once and already compensates gravity while the safety module is
+still IDLE, so the arm does not drop when you press Shift+Activate (with ``--sim`` the
+simulator activates by itself). ``--seconds`` counts powered time from activation; 0 runs
+until Ctrl-C. At the end the arm goes to IDLE (resistive braking).
+
+With ``--sim --lockstep`` the simulated WAM advances one control period per tick, as fast as
+the CPU allows (10 simulated seconds take a few wall seconds); without ``--lockstep`` the
+loop runs in real time (absolute deadlines, hybrid sleep + spin; ``--sched-fifo`` and
+``--cpu`` are requested and reported, never required).
+
+JSON (``--json``): ``tool_drift_m`` (largest tool displacement from its position at
+activation), ``ticks``, ``late_ticks``, ``missed_replies``, ``lateness_us`` (p50/p90/p99/
+p999/max), ``period_s``, ``sched_fifo`` (granted?), ``mode`` (lockstep/realtime),
+``active_seconds``, ``wall_s``, ``robot``, ...
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+from wamctl.cli.common import add_bus_arguments, bus_session, emit
+from wamctl.cli.discover import add_wake_argument, wake_settle
+from wamctl.errors import ConfigurationError
+
+__all__ = ["register", "run"]
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "gravity-comp", help="float the arm in gravity compensation",
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--seconds", type=float, default=10.0, metavar="N",
+                   help="powered seconds to run, counted from activation (0: until Ctrl-C; default 10)")
+    p.add_argument("--rate", type=float, default=500.0, metavar="HZ",
+                   help="control rate (default 500; libbarrett allows up to 1000)")
+    p.add_argument("--payload-mass", type=float, default=0.0, metavar="KG", help="payload at the tool")
+    p.add_argument("--payload-com", type=float, nargs=3, default=None, metavar=("X", "Y", "Z"),
+                   help="payload centre of mass in the tool frame [m]")
+    p.add_argument("--activate-timeout", type=float, default=30.0, metavar="S",
+                   help="give up if the arm is not activated within S control seconds (default 30)")
+    p.add_argument("--sched-fifo", action="store_true", help="ask for SCHED_FIFO (priority 50) for the loop")
+    p.add_argument("--cpu", type=int, default=None, metavar="N", help="pin the control thread to CPU N")
+    p.add_argument("--spin-us", type=float, default=350.0, metavar="US",
+                   help="real time: spin this long before each deadline (default 350; 0 = sleep only)")
+    p.add_argument("--max-missed", type=int, default=5, metavar="N",
+                   help="watchdog: missed-reply ticks in a row that stop the arm (default 5)")
+    p.add_argument("--max-late", type=int, default=25, metavar="N",
+                   help="watchdog: late ticks in a row that stop the arm (default 25)")
+    add_wake_argument(p)
+    add_bus_arguments(p)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from wamctl.control import LockstepClock, RealTimeClock, Watchdog
+    from wamctl.control.apps import run_gravity_compensation
+    from wamctl.dynamics import WamDynamics
+    from wamctl.robot.connect import connect
+
+    if args.rate <= 0 or args.rate > 2000:
+        raise ConfigurationError(f"--rate must be in (0, 2000] Hz, got {args.rate}")
+    if args.seconds < 0:
+        raise ConfigurationError("--seconds must be >= 0")
+    period = 1.0 / args.rate
+    options = {}
+    if args.sim:
+        options["control_period"] = period
+    with bus_session(args, **options) as session:
+        lockstep = session.lockstep
+        robot = connect(session.dispatcher, hand=not getattr(args, "no_hand", False), ft=False,
+                        wake_settle=wake_settle(args, session))
+        wam = robot.wam
+        if wam is None:
+            raise ConfigurationError("no arm on the bus")
+        if wam.n_dof != 7:
+            raise ConfigurationError(f"gravity-comp needs the 7-DOF model; this is a {robot.kind}")
+        dyn = WamDynamics(hand=robot.hand is not None or bool(args.sim and not args.no_hand),
+                          payload_mass=args.payload_mass, payload_com=args.payload_com)
+        if lockstep:
+            clock = LockstepClock()
+        else:
+            clock = RealTimeClock(spin=args.spin_us * 1e-6, sched_fifo=args.sched_fifo, cpu=args.cpu)
+        t0 = time.perf_counter()
+        result = run_gravity_compensation(
+            wam, seconds=args.seconds or None, clock=clock, dynamics=dyn, period=period,
+            watchdog=Watchdog(max_missed=args.max_missed, max_late=args.max_late),
+            activate_timeout=args.activate_timeout,
+        )
+        total = time.perf_counter() - t0
+    clock_info = result.pop("clock", {})
+    payload = {
+        "robot": robot.kind,
+        "mode": "lockstep" if lockstep else "realtime",
+        "bus": session.spec,
+        "tool_drift_m": result["tool_drift_m"],
+        "ticks": result["ticks"],
+        "late_ticks": result["late_ticks"],
+        "missed_replies": result["missed_replies"],
+        "missed_reply_ticks": result["missed_reply_ticks"],
+        "skipped_deadlines": result["skipped_deadlines"],
+        "period_s": period,
+        "sched_fifo": bool(clock_info.get("sched_fifo", False)),
+        "sched_fifo_requested": bool(clock_info.get("sched_fifo_requested", False)),
+        "cpu": clock_info.get("cpu"),
+        "gc_frozen": bool(clock_info.get("gc_frozen", False)),
+        "lateness_us": result.get("lateness_us"),
+        "work_us": result.get("work_us"),
+        "period_measured_s": result.get("period_measured_s"),
+        "active_seconds": result["active_seconds"],
+        "activated_after_s": result["activated_after_s"],
+        "tool_drift_final_m": result["tool_drift_final_m"],
+        "saturated_ticks": result["saturated_ticks"],
+        "interrupted": result["interrupted"],
+        "wall_s": total,
+        "loop_wall_s": result.get("wall_s"),
+        "cpu_us_per_tick": result.get("cpu_us_per_tick"),
+        "q_start": result["q_start"],
+        "q_end": result["q_end"],
+    }
+    if lockstep and payload["loop_wall_s"]:
+        payload["sim_seconds_per_wall_second"] = result["ticks"] * period / payload["loop_wall_s"]
+    lat = payload["lateness_us"] or {}
+    text = (
+        f"gravity compensation on {robot.kind} ({payload['mode']}, {args.rate:.0f} Hz): "
+        f"{payload['active_seconds']:.2f} s powered, tool drift {payload['tool_drift_m'] * 1e3:.2f} mm\n"
+        f"ticks {payload['ticks']}, late {payload['late_ticks']}, missed replies {payload['missed_replies']}, "
+        f"lateness p50 {lat.get('p50', 0):.1f} µs p99 {lat.get('p99', 0):.1f} µs, "
+        f"SCHED_FIFO {'granted' if payload['sched_fifo'] else 'not granted' if payload['sched_fifo_requested'] else 'not requested'}"
+    )
+    emit(args, payload, text)
+    return 0

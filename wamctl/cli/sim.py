@@ -1,0 +1,129 @@
+"""``wamctl sim serve``: run the simulated WAM + BarrettHand as its own process.
+
+::
+
+    wamctl sim serve [--lockstep] [--scene NAME] [--port N] [--bus SPEC] [--seed N]
+                     [--ft] [--no-hand] [--json]
+
+The emulator owns a python-can ``virtual`` bus and serves it to other processes through an
+embedded python-can-remote server on 127.0.0.1 (``--port``, default 54701, 0 = any free port);
+drivers connect with ``--bus remote:ws://127.0.0.1:PORT/``. With ``--bus socketcan:vcan0``
+(where SocketCAN exists) the pucks sit on that interface instead and no remote server is
+started unless ``--port`` is given explicitly.
+
+Once everything listens, one line is printed (a JSON object with ``--json``) so that a parent
+process can wait for it::
+
+    {"url": "remote:ws://127.0.0.1:54701/", "bus": "virtual:wamctl-sim-1234", "lockstep": true, ...}
+
+SIGTERM and SIGINT stop the server cleanly (exit code 0).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import threading
+
+from wamctl.cli.common import emit
+
+__all__ = ["DEFAULT_PORT", "register", "run"]
+
+DEFAULT_PORT = 54701
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``sim`` with its ``serve`` verb."""
+    parser = subparsers.add_parser("sim", help="the simulated WAM + BarrettHand (emulated pucks)")
+    verbs = parser.add_subparsers(dest="sim_command", metavar="VERB")
+    serve = verbs.add_parser("serve", help="run the emulator as its own process on 127.0.0.1")
+    serve.add_argument("--lockstep", action="store_true", help="advance one control period per GET P to group 4")
+    serve.add_argument("--scene", default="empty", help="scene name (default: empty)")
+    serve.add_argument("--port", type=int, default=None, help=f"remote server port (default {DEFAULT_PORT}; 0 = any free port)")
+    serve.add_argument("--bus", default=None, metavar="SPEC", help="bus for the pucks (default: a private virtual channel)")
+    serve.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    serve.add_argument("--ft", action="store_true", help="add the wrist F/T sensor (puck 8)")
+    serve.add_argument("--no-hand", action="store_true", help="no BarrettHand (pucks 11-14)")
+    serve.add_argument("--no-auto-activate", action="store_true", help="never press Shift+Activate automatically")
+    serve.add_argument("--control-period", type=float, default=0.002, help="lockstep control period [s] (default 0.002)")
+    serve.add_argument("--physics-dt", type=float, default=0.001, help="physics step [s] (default 0.001)")
+    serve.add_argument("--json", action="store_true", help="print the ready line as JSON")
+    serve.set_defaults(func=run)
+    parser.set_defaults(func=_help(parser))
+
+
+def _help(parser: argparse.ArgumentParser):
+    def show(args: argparse.Namespace) -> int:
+        parser.print_help()
+        return 1
+
+    return show
+
+
+def run(args: argparse.Namespace) -> int:
+    """Serve until SIGTERM/SIGINT. Returns the exit code."""
+    from sim_bus.server import RemoteBridge, SimServer
+    from wamctl.bus import parse_bus_spec
+    from wamctl.errors import ConfigurationError
+
+    spec = args.bus or f"virtual:wamctl-sim-{os.getpid()}"
+    parsed = parse_bus_spec(spec)
+    if parsed.kind == "remote":
+        raise ConfigurationError("wamctl sim serve puts the pucks on a virtual or socketcan bus, not a remote one")
+    port = args.port
+    if port is None and parsed.kind == "virtual":
+        port = DEFAULT_PORT
+    if port is not None and parsed.kind != "virtual":
+        raise ConfigurationError("--port serves a virtual channel; with socketcan, connect to the interface directly")
+    try:
+        server = SimServer(
+            spec,
+            scene=args.scene,
+            lockstep=args.lockstep,
+            control_period=args.control_period,
+            physics_dt=args.physics_dt,
+            seed=args.seed,
+            hand=not args.no_hand,
+            ft=args.ft,
+            auto_activate=not args.no_auto_activate,
+        )
+    except ValueError as exc:
+        raise ConfigurationError(str(exc)) from exc
+    stop = threading.Event()
+
+    def _on_signal(signum, frame):  # noqa: ARG001
+        stop.set()
+
+    old = {s: signal.signal(s, _on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
+    bridge = None
+    server.start()
+    try:
+        if port is not None:
+            bridge = RemoteBridge(parsed.channel, port).start()
+        url = f"remote:{bridge.url}" if bridge is not None else spec
+        payload = {
+            "url": url,
+            "bus": spec,
+            "port": bridge.port if bridge is not None else None,
+            "lockstep": server.lockstep,
+            "scene": args.scene,
+            "seed": args.seed,
+            "hand": server.has_hand,
+            "ft": server.has_ft,
+            "control_period": server.control_period,
+            "physics_dt": server.physics_dt,
+            "pid": os.getpid(),
+        }
+        mode = "lockstep" if server.lockstep else "real time"
+        emit(args, payload, f"wamctl sim: serving {url} ({mode}, scene {args.scene}, seed {args.seed})")
+        while not stop.wait(0.2):
+            if server.error is not None and not server.running:
+                break
+    finally:
+        if bridge is not None:
+            bridge.close()
+        server.stop()
+        for s, h in old.items():
+            signal.signal(s, h)
+    return 0

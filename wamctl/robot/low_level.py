@@ -1,0 +1,402 @@
+"""LowLevelWam: one control tick's bus traffic for the arm (spec §5.2-5.6).
+
+Each tick::
+
+    update(timeout)        GET P → group 4 (0x404); the n arm pucks answer on group 3; the
+                           replies are collected by source within ``timeout`` seconds;
+                           counts → joint angles (p2jp). With ``poll_safety`` the same tick
+                           also GETs the safety MODE (reply key (10, 6)).
+    command_torques(jt)    joint N·m → puck units (j2pt) → floor(saturate(±8191)) → packed
+                           frames to groups 1 (pucks 1-4) and 2 (pucks 5-7).
+
+The per-tick path allocates no numpy arrays: every array lives on the object and is written
+in place. :meth:`LowLevelWam.update` returns the same :class:`JointReading` every tick, with
+its arrays overwritten; call :meth:`JointReading.copy` to keep one.
+
+The 22-bit position wraps at ±2^21 counts (±512 motor revolutions), far outside the joint
+ranges, so counts are used as they come. Secondary (joint) encoders are not used: on a DLC-6
+reply only the motor count is taken.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections.abc import Sequence
+
+import can
+import numpy as np
+
+from wamctl.bus import Dispatcher
+from wamctl.devices.puck import Puck
+from wamctl.devices.safety import SafetyModule
+from wamctl.errors import ConfigurationError, ControlError, WamError
+from wamctl.puck import codec
+from wamctl.puck.ids import HOST_ID, SAFETY_ID, Group, can_id
+from wamctl.puck.properties import MotorMode, SafetyMode
+from wamctl.robot.transmission import ArmTransmission
+
+__all__ = ["DEFAULT_TICK_TIMEOUT", "JointReading", "LowLevelWam"]
+
+log = logging.getLogger(__name__)
+
+#: Default seconds update() waits for the tick's replies (a 2 ms tick leaves ~1.5 ms).
+DEFAULT_TICK_TIMEOUT = 0.0015
+_SAFETY_REPLY_ID = can_id(SAFETY_ID, int(Group.OTHER), group=True)  # 0x546
+_MODE_ID = 8
+
+
+class JointReading:
+    """The arm's state as read in one tick (reused: see :meth:`copy`).
+
+    Attributes
+    ----------
+    q : ndarray, shape (n,)
+        Joint angles [rad]; joints whose reply was missing keep their last value.
+    counts : ndarray, shape (n,)
+        Motor encoder counts (float64 holding integers).
+    dq : ndarray, shape (n,)
+        Backward-difference joint velocity [rad/s] over the time since the previous update
+        (unfiltered; 0 on the first tick).
+    missing : ndarray of bool, shape (n,)
+        Joints whose position reply did not arrive this tick.
+    n_missing : int
+    safety_mode : int or None
+        Safety MODE read this tick (0 ESTOP, 1 IDLE, 2 ACTIVE), None when not polled or lost.
+    t : float
+        Time of the reading [s] (``now`` passed to update, else ``time.monotonic()``).
+    tick : int
+        Number of updates so far, starting at 1.
+    """
+
+    __slots__ = ("counts", "dq", "missing", "n_missing", "q", "safety_mode", "t", "tick")
+
+    def __init__(self, n: int):
+        self.q = np.zeros(n)
+        self.counts = np.zeros(n)
+        self.dq = np.zeros(n)
+        self.missing = np.zeros(n, dtype=bool)
+        self.n_missing = 0
+        self.safety_mode: int | None = None
+        self.t = 0.0
+        self.tick = 0
+
+    def copy(self) -> JointReading:
+        """A snapshot that later updates do not overwrite."""
+        out = JointReading(len(self.q))
+        out.q[:] = self.q
+        out.counts[:] = self.counts
+        out.dq[:] = self.dq
+        out.missing[:] = self.missing
+        out.n_missing = self.n_missing
+        out.safety_mode = self.safety_mode
+        out.t = self.t
+        out.tick = self.tick
+        return out
+
+    def as_dict(self) -> dict[str, object]:
+        return {
+            "t": self.t,
+            "tick": self.tick,
+            "q": self.q.tolist(),
+            "dq": self.dq.tolist(),
+            "counts": [int(c) for c in self.counts],
+            "n_missing": self.n_missing,
+            "safety_mode": self.safety_mode,
+        }
+
+    def __repr__(self) -> str:
+        return (f"JointReading(tick={self.tick}, q={np.array2string(self.q, precision=4)}, "
+                f"n_missing={self.n_missing}, safety_mode={self.safety_mode})")
+
+
+class LowLevelWam:
+    """The arm's pucks as one device: positions in, torques out.
+
+    Parameters
+    ----------
+    dispatcher : Dispatcher
+    pucks : sequence of Puck
+        Arm pucks in joint order (ids 1..n), awake.
+    transmission : ArmTransmission
+        Built from the arm's j2mp and the pucks' CTS and IPNM.
+    safety : SafetyModule, optional
+        Needed for :meth:`define_position` (IFAULT, ZERO) and safety polling.
+    torque_groups : sequence of int
+        Packed-torque groups, 4 consecutive pucks per group (default 1 then 2).
+    poll_safety : bool
+        Also GET the safety MODE in every :meth:`update`.
+    home : array_like, shape (n,), optional
+        Home pose [rad] (the zeroing pose).
+    joint_limits : array_like, shape (n, 2), optional
+        (lower, upper) joint limits [rad].
+    kind : str
+        "wam7w", "wam7g", "wam4" or "wam3".
+
+    Attributes
+    ----------
+    n_dof : int
+    reading : JointReading
+        The object every update() fills.
+    last_puck_torques : ndarray, shape (n,)
+        The puck units last sent (after saturation and floor).
+    """
+
+    def __init__(
+        self,
+        dispatcher: Dispatcher,
+        pucks: Sequence[Puck],
+        transmission: ArmTransmission,
+        *,
+        safety: SafetyModule | None = None,
+        torque_groups: Sequence[int] = (int(Group.LOWER_WAM), int(Group.UPPER_WAM)),
+        poll_safety: bool = False,
+        home=None,
+        joint_limits=None,
+        kind: str = "wam7w",
+    ):
+        n = len(pucks)
+        if transmission.n != n:
+            raise ConfigurationError(f"transmission is for {transmission.n} joints, got {n} pucks")
+        n_groups = math.ceil(n / 4)
+        if len(torque_groups) < n_groups:
+            raise ConfigurationError(f"{n} pucks need {n_groups} torque groups, got {list(torque_groups)}")
+        if poll_safety and safety is None:
+            raise ConfigurationError("poll_safety needs the safety module")
+        self.dispatcher = dispatcher
+        self.pucks = tuple(pucks)
+        self.ids = tuple(p.id for p in self.pucks)
+        self.n_dof = n
+        self.kind = kind
+        self.transmission = transmission
+        self.safety = safety
+        self.poll_safety = bool(poll_safety)
+        self.home = None if home is None else np.array(home, dtype=float).reshape(n)
+        self.joint_limits = None if joint_limits is None else np.array(joint_limits, dtype=float).reshape(n, 2)
+
+        # ---- preallocated tick state
+        self.reading = JointReading(n)
+        self._q_prev = np.zeros(n)
+        self._t_prev: float | None = None
+        self._pt = np.zeros(n)
+        self.last_puck_torques = np.zeros(n)
+        self._index = {pid: i for i, pid in enumerate(self.ids)}
+        pos_group = int(Group.MOTOR_POSITION)
+        self._pos_keys = tuple((pid, pos_group) for pid in self.ids)
+        self._safety_key = (safety.id, int(Group.OTHER)) if safety is not None else None
+        self._needed_plain = {k: 1 for k in self._pos_keys}
+        self._needed_safety = dict(self._needed_plain)
+        if self._safety_key is not None:
+            self._needed_safety[self._safety_key] = 1
+        self._get_p = codec.make_get_positions(int(Group.WAM))
+        self._get_mode = codec.make_get(safety.id, _MODE_ID) if safety is not None else None
+        self._slices = tuple((i * 4, min(n, i * 4 + 4)) for i in range(n_groups))
+        self._torque_msgs = tuple(
+            can.Message(arbitration_id=can_id(HOST_ID, int(g), group=True),
+                        data=codec.pack_torques([0.0] * (hi - lo)), is_extended_id=False)
+            for g, (lo, hi) in zip(torque_groups, self._slices, strict=False)
+        )
+        self._armed = False  # safety seen ACTIVE since the last reset
+
+    # ------------------------------------------------------------------ tick path
+
+    @staticmethod
+    def _match(msg: can.Message) -> bool:
+        # position frames pass; on the safety reply id only a MODE reply (0x88) is taken
+        return msg.arbitration_id != _SAFETY_REPLY_ID or (len(msg.data) >= 1 and msg.data[0] == 0x88)
+
+    def update(self, timeout: float = DEFAULT_TICK_TIMEOUT, *, now: float | None = None) -> JointReading:
+        """One position read: GET P to group 4 (and GET MODE to the safety puck if polled).
+
+        Parameters
+        ----------
+        timeout : float
+            Seconds to wait for the replies (the per-tick deadline).
+        now : float, optional
+            The tick's time [s] (the control clock's, e.g. simulated time in lockstep); used
+            for :attr:`JointReading.t` and the velocity. Default ``time.monotonic()``.
+
+        Returns
+        -------
+        JointReading
+            :attr:`reading`, updated in place.
+
+        Raises
+        ------
+        BusError
+            If the transport failed. Missing replies never raise; they are counted.
+        """
+        d = self.dispatcher
+        r = self.reading
+        poll = self.poll_safety
+        w = d.expect(self._needed_safety if poll else self._needed_plain, match=self._match)
+        try:
+            d.send(self._get_p)
+            if poll:
+                d.send(self._get_mode)
+        except BaseException:
+            w.cancel()
+            raise
+        frames = w.wait(timeout, partial=True)
+        t = time.monotonic() if now is None else float(now)
+
+        counts = r.counts
+        missing = r.missing
+        missing[:] = True
+        index = self._index
+        mode = None
+        for key, got in frames.items():
+            if not got:
+                continue
+            data = got[0].data
+            if key == self._safety_key:
+                mode = codec.decode_reply(bytes(data), _MODE_ID)
+                continue
+            i = index[key[0]]
+            v = codec.decode_position(bytes(data))
+            counts[i] = v if v.__class__ is int else v[0]
+            missing[i] = False
+        n_missing = int(missing.sum())
+
+        np.copyto(self._q_prev, r.q)
+        self.transmission.counts_to_joint(counts, out=r.q)
+        if self._t_prev is not None and t > self._t_prev:
+            np.subtract(r.q, self._q_prev, out=r.dq)
+            r.dq *= 1.0 / (t - self._t_prev)
+        else:
+            r.dq[:] = 0.0
+        self._t_prev = t
+        r.t = t
+        r.n_missing = n_missing
+        r.safety_mode = mode
+        r.tick += 1
+        if mode == SafetyMode.ACTIVE:
+            self._armed = True
+        return r
+
+    def command_torques(self, jt) -> None:
+        """Send joint torques [N·m], shape (n,), as packed puck units to the torque groups.
+
+        Raises
+        ------
+        ControlError
+            For a wrong shape or a NaN/infinite value (nothing is sent).
+        BusError
+            If the transport failed.
+        """
+        pt = self._pt
+        try:
+            self.transmission.joint_torque_to_puck(jt, out=pt)
+        except ValueError as exc:
+            raise ControlError(f"joint torques must have shape ({self.n_dof},): {exc}") from None
+        s = float(pt.sum())
+        if s != s or s in (math.inf, -math.inf):
+            raise ControlError(f"joint torques are not finite: {np.asarray(jt)!r}")
+        last = self.last_puck_torques
+        send = self.dispatcher.send
+        for msg, (lo, hi) in zip(self._torque_msgs, self._slices, strict=False):
+            msg.data = bytearray(codec.pack_torques(pt[lo:hi].tolist()))
+            send(msg)
+        np.clip(pt, -codec.MAX_PUCK_TORQUE, codec.MAX_PUCK_TORQUE, out=last)
+        np.floor(last, out=last)
+
+    def zero_torques(self) -> None:
+        """Send zero in every torque slot."""
+        self.command_torques(np.zeros(self.n_dof))
+
+    # ------------------------------------------------------------------ safety
+
+    def check_safety(self, reading: JointReading | None = None) -> None:
+        """Raise :class:`SafetyFault` if this tick shows the safety module has left ACTIVE.
+
+        A fault is a drop below ACTIVE after ACTIVE was seen (a torque, velocity or heartbeat
+        fault, or Shift+Idle), an ESTOP at any time, or every reply missing while the safety
+        puck says ESTOP. The reason is read from PEN (extra GETs, only on a fault).
+        """
+        r = self.reading if reading is None else reading
+        mode = r.safety_mode
+        if mode is None:
+            return
+        if mode == SafetyMode.ESTOP or (self._armed and mode != SafetyMode.ACTIVE):
+            self._armed = False
+            assert self.safety is not None
+            raise self.safety.fault(mode)
+
+    def rearm(self) -> None:
+        """Forget that ACTIVE was seen (after the caller handled a fault)."""
+        self._armed = False
+
+    @property
+    def armed(self) -> bool:
+        """ACTIVE has been seen in a polled update since the last fault."""
+        return self._armed
+
+    def safe_stop(self) -> bool:
+        """Best effort: zero torques, then MODE := IDLE to group 4. Never raises WamError.
+
+        Returns
+        -------
+        bool
+            Whether both steps were sent.
+        """
+        ok = True
+        try:
+            self.zero_torques()
+        except WamError as exc:
+            log.warning("safe_stop: zero torques not sent: %s", exc)
+            ok = False
+        try:
+            self.dispatcher.send(codec.make_set(int(Group.WAM), _MODE_ID, int(MotorMode.IDLE), group=True))
+        except WamError as exc:
+            log.warning("safe_stop: MODE IDLE not sent: %s", exc)
+            ok = False
+        return ok
+
+    # ------------------------------------------------------------------ zeroing
+
+    def set_mode(self, mode: MotorMode | int) -> None:
+        """MODE := ``mode`` to group 4 (all arm pucks), then GET STAT from each (blocking)."""
+        self.dispatcher.send(codec.make_set(int(Group.WAM), _MODE_ID, int(mode), group=True))
+        for p in self.pucks:
+            p.sync()
+
+    def define_position(self, q) -> np.ndarray:
+        """Define the current pose as ``q`` [rad], shape (n,) (spec §5.6).
+
+        MODE IDLE to group 4 first (SET P in PID would be a set-point, not a definition),
+        IFAULT := 5, SET P := floor(j2pp · q) to each puck, then ZERO := 1.
+
+        Returns
+        -------
+        ndarray of int, shape (n,)
+            The counts written.
+        """
+        q = np.asarray(q, dtype=float).reshape(self.n_dof)
+        if not np.all(np.isfinite(q)):
+            raise ControlError(f"cannot define a non-finite position {q!r}")
+        counts = np.floor(self.transmission.joint_to_counts(q)).astype(np.int64)
+        if np.any(np.abs(counts) > codec.POSITION_MAX):
+            raise ConfigurationError(f"position {q} is outside the 22-bit count range")
+        self.set_mode(MotorMode.IDLE)
+        if self.safety is not None:
+            self.safety.ignore_next_velocity_fault()
+        for p, c in zip(self.pucks, counts, strict=True):
+            p.set("P", int(c))
+        for p in self.pucks:
+            p.sync()
+        if self.safety is not None:
+            self.safety.set_zeroed()
+        self._t_prev = None
+        return counts
+
+    def within_limits(self, q=None, margin: float = 0.0) -> np.ndarray:
+        """Per joint: inside (lower + margin, upper - margin). All True without limits."""
+        q = self.reading.q if q is None else np.asarray(q, dtype=float)
+        if self.joint_limits is None:
+            return np.ones(self.n_dof, dtype=bool)
+        lo, hi = self.joint_limits[:, 0] + margin, self.joint_limits[:, 1] - margin
+        return (q >= lo) & (q <= hi)
+
+    def __repr__(self) -> str:
+        return f"LowLevelWam(kind={self.kind!r}, ids={list(self.ids)}, poll_safety={self.poll_safety})"
