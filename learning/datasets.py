@@ -70,7 +70,8 @@ def _loadmat(path: Path, **kw) -> dict:
 
 def _need(m: dict, key: str, path: Path):
     if key not in m:
-        raise DatasetError(f"{path}: variable {key!r} missing (has {sorted(k for k in m if not k.startswith('__'))})")
+        have = sorted(k for k in m if not k.startswith("__"))
+        raise DatasetError(f"{path}: variable {key!r} missing (has {have})")
     return m[key]
 
 
@@ -192,8 +193,11 @@ def load_lasa_handwriting(shape: str, root=None) -> list[Demonstration]:
             t = np.asarray(rec["t"], dtype=float).ravel()
             out.append(
                 Demonstration(
-                    t, {"position": pos, "velocity": vel}, np.zeros(t.size, dtype=np.int64),
-                    name=f"lasa_{shape}_{k}", meta={"source": "LASA handwriting dataset"},
+                    t,
+                    {"position": pos, "velocity": vel},
+                    np.zeros(t.size, dtype=np.int64),
+                    name=f"lasa_{shape}_{k}",
+                    meta={"source": "LASA handwriting dataset"},
                 )
             )
     except (IndexError, KeyError, ValueError, TypeError) as exc:

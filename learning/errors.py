@@ -10,7 +10,7 @@ specific class or the builtin:
     │   ├── DemonstrationError            a demonstration or MP library is malformed
     │   ├── DatasetError                  an external data file is missing or malformed
     │   ├── GraphError                    a sequence graph cannot be built or queried
-    │   └── SkillFileError                a skill file is corrupted, foreign or of an unknown version
+    │   └── SkillFileError                a skill file is corrupted, foreign or of unknown version
     ├── LearningTypeError (TypeError)     an argument of the wrong type
     └── NotFittedError (ValueError, AttributeError)
                                           a learned attribute was used before ``fit``

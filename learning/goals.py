@@ -79,7 +79,9 @@ def _as_1d(s, name: str = "segment") -> np.ndarray:
     try:
         a = np.asarray(s, dtype=float)
     except (TypeError, ValueError) as exc:
-        raise LearningTypeError(f"{name} must be numeric array-like, got {type(s).__name__}") from exc
+        raise LearningTypeError(
+            f"{name} must be numeric array-like, got {type(s).__name__}"
+        ) from exc
     if a.ndim != 1:
         raise LearningValueError(f"{name} must be 1-D, shape (n_samples,); got shape {a.shape}")
     if a.size == 0:
@@ -538,9 +540,7 @@ def fit_attractor_goal(
         ts = [np.arange(len(s), dtype=float) for s in segs]
     else:
         if len(times) != len(segs):
-            raise LearningValueError(
-                f"times has {len(times)} entries but segments has {len(segs)}"
-            )
+            raise LearningValueError(f"times has {len(times)} entries but segments has {len(segs)}")
         ts = [_as_1d(t, f"times[{j}]") for j, t in enumerate(times)]
         for j, (t, s) in enumerate(zip(ts, segs, strict=True)):
             if t.shape != s.shape:

@@ -52,6 +52,7 @@ Readings chosen where the paper is not exact
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Hashable, Iterable, Sequence
 from dataclasses import dataclass, field
 
@@ -103,7 +104,7 @@ class SequenceGraph:
 
     def __post_init__(self) -> None:
         m = len(self.nodes)
-        for (i, j) in self.edges:
+        for i, j in self.edges:
             if not (0 <= i < m and 0 <= j < m):
                 raise GraphError(f"edge ({i}, {j}) refers to a node outside 0..{m - 1}")
             if i == j:
@@ -114,7 +115,7 @@ class SequenceGraph:
         self.initial = sorted(set(int(i) for i in self.initial))
         self._succ = [[] for _ in range(m)]
         self._pred = [[] for _ in range(m)]
-        for (i, j) in sorted(self.edges):
+        for i, j in sorted(self.edges):
             self._succ[i].append(j)
             self._pred[j].append(i)
 
@@ -165,7 +166,7 @@ class SequenceGraph:
         """
         m = self.n_nodes
         T = np.eye(m, dtype=np.int8)
-        for (i, j) in self.edges:
+        for i, j in self.edges:
             T[i, j] = 1
         return T
 
@@ -290,8 +291,7 @@ def _parse_sequences(sequences, transition_points=None) -> tuple[list[list], lis
         raise GraphError("sequences is empty; at least one demonstration is needed")
     if transition_points is not None and len(transition_points) != len(sequences):
         raise GraphError(
-            f"transition_points has {len(transition_points)} entries, sequences "
-            f"{len(sequences)}"
+            f"transition_points has {len(transition_points)} entries, sequences {len(sequences)}"
         )
     labels_out, tps_out = [], []
     for d, seq in enumerate(sequences):
@@ -570,7 +570,7 @@ def merge_graphs(combined: SequenceGraph, new: SequenceGraph) -> SequenceGraph:
                 mapping[u] = len(nodes)
                 nodes.append(new.nodes[u])
                 succ.append([])
-        for a, b in zip(path[:-1], path[1:], strict=True):
+        for a, b in itertools.pairwise(path):
             add_edge(mapping[a], mapping[b], [])
         initial.add(mapping[path[0]])
     for i in range(new.n_nodes):

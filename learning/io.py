@@ -129,15 +129,17 @@ def _estimator_state(est, prefix: str, w: _Writer) -> dict:
         elif k == "steps" and isinstance(est, Pipeline):
             attrs[k] = {
                 "steps": [
-                    [n, "passthrough" if s == "passthrough" else
-                     _estimator_state(s, f"{key}/{i}", w)]
+                    [
+                        n,
+                        "passthrough"
+                        if s == "passthrough"
+                        else _estimator_state(s, f"{key}/{i}", w),
+                    ]
                     for i, (n, s) in enumerate(v)
                 ]
             }
         else:
-            raise SkillFileError(
-                f"cannot save attribute {k!r} of {name} (type {type(v).__name__})"
-            )
+            raise SkillFileError(f"cannot save attribute {k!r} of {name} (type {type(v).__name__})")
     return {"type": name, "attrs": attrs}
 
 
@@ -220,11 +222,13 @@ def save_skill(skill, path: str | PathLike) -> Path:
     ]
     goals = []
     for i, (lab, g) in enumerate(skill.goals_.items()):
-        goals.append({
-            "label": _label(lab),
-            "goal": w.put(f"goals/{i}", g),
-            "sigma": w.put(f"sigmas/{i}", skill.sigmas_[lab]),
-        })
+        goals.append(
+            {
+                "label": _label(lab),
+                "goal": w.put(f"goals/{i}", g),
+                "sigma": w.put(f"sigmas/{i}", skill.sigmas_[lab]),
+            }
+        )
     nodes = []
     for n in range(skill.graph_.n_nodes):
         f = skill.fast_[n]
@@ -234,21 +238,23 @@ def save_skill(skill, path: str | PathLike) -> Path:
         fa = {k: w.put(f"nodes/{n}/fast/{k}", v) for k, v in f.to_arrays().items()}
         est = skill.estimators_[n]
         shared = next((m for m in range(n) if skill.estimators_[m] is est), None)
-        nodes.append({
-            "inputs": [_label(x) for x in skill.node_inputs_[n]],
-            "n_features": int(skill.n_features_per_node_[n]),
-            "fast": {
-                "kind": f.kind,
-                "classes": w.put(f"nodes/{n}/fast_classes", f.classes),
-                "n_features": int(f.n_features),
-                "arrays": fa,
-            },
-            "estimator": (
-                {"same_as_node": shared}
-                if shared is not None
-                else _estimator_state(est, f"nodes/{n}/estimator", w)
-            ),
-        })
+        nodes.append(
+            {
+                "inputs": [_label(x) for x in skill.node_inputs_[n]],
+                "n_features": int(skill.n_features_per_node_[n]),
+                "fast": {
+                    "kind": f.kind,
+                    "classes": w.put(f"nodes/{n}/fast_classes", f.classes),
+                    "n_features": int(f.n_features),
+                    "arrays": fa,
+                },
+                "estimator": (
+                    {"same_as_node": shared}
+                    if shared is not None
+                    else _estimator_state(est, f"nodes/{n}/estimator", w)
+                ),
+            }
+        )
     header = {
         "format": FORMAT_NAME,
         "version": FORMAT_VERSION,
@@ -330,8 +336,9 @@ def load_skill(path: str | PathLike):
     except SkillFileError:
         raise
     except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
-        raise SkillFileError(f"{path}: malformed skill description ({type(exc).__name__}: {exc})"
-                             ) from exc
+        raise SkillFileError(
+            f"{path}: malformed skill description ({type(exc).__name__}: {exc})"
+        ) from exc
 
 
 def _build(Skill, header: dict, arrays: dict, path: Path):
@@ -371,9 +378,14 @@ def _build(Skill, header: dict, arrays: dict, path: Path):
     versions_match = header.get("library_versions", {}).get("scikit-learn") == sklearn.__version__
     for n, spec in enumerate(nodes):
         if spec is None:
-            mps = tuple(dict.fromkeys(
-                [skill.graph_.nodes[n], *(skill.graph_.nodes[j]
-                                          for j in skill.graph_.successors(n))]))
+            mps = tuple(
+                dict.fromkeys(
+                    [
+                        skill.graph_.nodes[n],
+                        *(skill.graph_.nodes[j] for j in skill.graph_.successors(n)),
+                    ]
+                )
+            )
             skill.node_inputs_.append(mps)
             skill.n_features_per_node_.append(len(skill._columns(mps)))
             skill.fast_.append(None)
@@ -382,15 +394,18 @@ def _build(Skill, header: dict, arrays: dict, path: Path):
         inputs = tuple(spec["inputs"])
         nf = int(spec["n_features"])
         if len(skill._columns(inputs)) != nf:
-            raise SkillFileError(f"{path}: node {n} declares {nf} features, its inputs give "
-                                 f"{len(skill._columns(inputs))}")
+            raise SkillFileError(
+                f"{path}: node {n} declares {nf} features, its inputs give "
+                f"{len(skill._columns(inputs))}"
+            )
         fs = spec["fast"]
         fa = {k: _get(arrays, v) for k, v in fs["arrays"].items()}
-        fast = fast_from_arrays(fs["kind"], _get(arrays, fs["classes"]), int(fs["n_features"]),
-                                fa)
+        fast = fast_from_arrays(fs["kind"], _get(arrays, fs["classes"]), int(fs["n_features"]), fa)
         if fast.n_features != nf:
-            raise SkillFileError(f"{path}: node {n} fast classifier expects {fast.n_features} "
-                                 f"features, the node has {nf}")
+            raise SkillFileError(
+                f"{path}: node {n} fast classifier expects {fast.n_features} "
+                f"features, the node has {nf}"
+            )
         if not set(int(c) for c in fast.classes) <= set(range(m)):
             raise SkillFileError(f"{path}: node {n} classifier decides nodes outside 0..{m - 1}")
         est_spec = spec["estimator"]

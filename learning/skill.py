@@ -36,7 +36,7 @@ from .demonstration import Demonstration, MPLibrary, _selection
 from .errors import DemonstrationError, LearningTypeError, LearningValueError, NotFittedError
 from .features import goal_distance, learn_sigma
 from .goals import fit_attractor_goals, goal_last_sample, goal_mean_end_points, learn_goals
-from .graph import SequenceGraph, full_graph, global_graph, local_graph
+from .graph import full_graph, global_graph, local_graph
 from .transitions import (
     FastClassifier,
     compile_fast,
@@ -123,11 +123,21 @@ class Skill:
         self.random_state = random_state
 
     def get_params(self, deep: bool = False) -> dict:
-        return {k: getattr(self, k) for k in (
-            "graph", "classifier", "classifier_params", "goal_method", "fold",
-            "shared_features", "standardize", "max_samples_per_node", "sigma_max_samples",
-            "random_state",
-        )}
+        return {
+            k: getattr(self, k)
+            for k in (
+                "graph",
+                "classifier",
+                "classifier_params",
+                "goal_method",
+                "fold",
+                "shared_features",
+                "standardize",
+                "max_samples_per_node",
+                "sigma_max_samples",
+                "random_state",
+            )
+        }
 
     def __repr__(self) -> str:
         p = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())
@@ -338,12 +348,22 @@ class Skill:
         return [(ch, widths[ch]) for ch in names]
 
     def _columns(self, mps) -> list[int]:
-        """Columns of the feature table that feed a node with input MPs ``mps``."""
-        cols: list[int] = []
+        """Columns of the feature table that feed a node with input MPs ``mps``.
+
+        Order: the goal-distance features of ``mps`` (in order), then their own feature
+        channels (in order), then the shared features — so the control thread writes the
+        goal-distance block with one vector operation.
+        """
+        gd: list[int] = []
+        raw: list[int] = []
         for lab in mps:
-            cols.extend(self._table_cols_[lab])
-        cols.extend(self._table_cols_[None])
-        return cols
+            cols = self._table_cols_[lab]
+            if lab in self.goals_:
+                gd.append(cols[0])
+                raw.extend(cols[1:])
+            else:
+                raw.extend(cols)
+        return gd + raw + list(self._table_cols_[None])
 
     def _feature_table(self, demo: Demonstration) -> np.ndarray:
         """All features of a demonstration, shape (n_samples, n_table_columns)."""
@@ -380,36 +400,35 @@ class Skill:
             if self.fast_[n] is None:
                 self._runtime_.append(None)
                 continue
-            gd_idx, gd_goal, gd_inv, gd_starts, gd_pos = [], [], [], [], []
-            raw_idx, raw_pos = [], []
-            pos = 0
-            for lab in self.node_inputs_[n]:
+            gd_idx, gd_goal, gd_w_rows, raw_idx = [], [], [], []
+            mps = self.node_inputs_[n]
+            gd_mps = [lab for lab in mps if lab in self.goals_]
+            for r, lab in enumerate(gd_mps):
                 mp = self.mp_library_[lab]
-                if lab in self.goals_:
-                    gd_starts.append(len(gd_idx))
-                    gd_idx.extend(idx(mp.task_channels))
-                    gd_goal.extend(self.goals_[lab])
-                    gd_inv.extend(1.0 / self.sigmas_[lab])
-                    gd_pos.append(pos)
-                    pos += 1
-                fi = idx(mp.feature_channels)
-                raw_idx.extend(fi)
-                raw_pos.extend(range(pos, pos + len(fi)))
-                pos += len(fi)
-            si = idx(self.shared_features_)
-            raw_idx.extend(si)
-            raw_pos.extend(range(pos, pos + len(si)))
-            pos += len(si)
+                ii = idx(mp.task_channels)
+                gd_w_rows.extend(
+                    (r, len(gd_idx) + k, -0.5 / s_) for k, s_ in enumerate(self.sigmas_[lab])
+                )
+                gd_idx.extend(ii)
+                gd_goal.extend(self.goals_[lab])
+            for lab in mps:
+                raw_idx.extend(idx(self.mp_library_[lab].feature_channels))
+            raw_idx.extend(idx(self.shared_features_))
+            W = np.zeros((len(gd_mps), len(gd_idx)))
+            for r, c, v in gd_w_rows:
+                W[r, c] = v
+            n_feat = len(gd_mps) + len(raw_idx)
+            if n_feat != self.n_features_per_node_[n]:
+                raise LearningValueError(
+                    f"node {n}: runtime layout has {n_feat} features, training had "
+                    f"{self.n_features_per_node_[n]}"
+                )
             self._runtime_.append(
                 _NodeRuntime(
                     np.asarray(gd_idx, dtype=np.intp),
                     np.asarray(gd_goal, dtype=float),
-                    np.asarray(gd_inv, dtype=float),
-                    np.asarray(gd_starts, dtype=np.intp),
-                    np.asarray(gd_pos, dtype=np.intp),
+                    W,
                     np.asarray(raw_idx, dtype=np.intp),
-                    np.asarray(raw_pos, dtype=np.intp),
-                    pos,
                 )
             )
 
@@ -462,7 +481,6 @@ class Skill:
 # ---------------------------------------------------------------------------------------------
 
 
-
 class _Constant:
     """Stand-in estimator of a node whose training data has a single class."""
 
@@ -474,40 +492,38 @@ class _Constant:
 
 
 class _NodeRuntime:
-    __slots__ = (
-        "buf", "gd_goal", "gd_idx", "gd_inv", "gd_pos", "gd_starts", "raw_idx", "raw_pos",
-        "tmp", "tmp2",
-    )
+    """A node's feature computation from a flat observation, with its own buffers.
 
-    def __init__(self, gd_idx, gd_goal, gd_inv, gd_starts, gd_pos, raw_idx, raw_pos, n):
-        self.gd_idx, self.gd_goal, self.gd_inv = gd_idx, gd_goal, gd_inv
-        self.gd_starts, self.gd_pos = gd_starts, gd_pos
-        self.raw_idx, self.raw_pos = raw_idx, raw_pos
-        self.buf = np.zeros(n)
+    ``buf[:k] = 1 - exp(W @ (s - g)**2)`` for the node's ``k`` goal-distance MPs (``W`` holds
+    ``-0.5 / Σ_d`` of each MP's dimensions in its row: eqs. 12, 13), then
+    ``buf[k:] = obs[raw_idx]``.
+    """
+
+    __slots__ = ("W", "buf", "gd", "gd_goal", "gd_idx", "k", "raw", "raw_idx", "tmp")
+
+    def __init__(self, gd_idx, gd_goal, W, raw_idx):
+        self.gd_idx, self.gd_goal, self.W, self.raw_idx = gd_idx, gd_goal, W, raw_idx
+        self.k = W.shape[0]
+        self.buf = np.zeros(self.k + raw_idx.size)
+        self.gd = self.buf[: self.k]
+        self.raw = self.buf[self.k :]
         self.tmp = np.empty(gd_idx.size)
-        self.tmp2 = np.empty(gd_idx.size)
 
     def copy(self) -> _NodeRuntime:
-        return _NodeRuntime(
-            self.gd_idx, self.gd_goal, self.gd_inv, self.gd_starts, self.gd_pos,
-            self.raw_idx, self.raw_pos, self.buf.size,
-        )
+        return _NodeRuntime(self.gd_idx, self.gd_goal, self.W, self.raw_idx)
 
     def features(self, obs: np.ndarray) -> np.ndarray:
         """Fill and return the node's input buffer from a flat observation."""
-        if self.gd_idx.size:
-            t, t2 = self.tmp, self.tmp2
+        if self.k:
+            t = self.tmp
             np.take(obs, self.gd_idx, out=t)
             np.subtract(self.gd_goal, t, out=t)
-            np.multiply(t, self.gd_inv, out=t2)
-            np.multiply(t2, t, out=t2)
-            m = np.add.reduceat(t2, self.gd_starts)
-            m *= -0.5
-            np.expm1(m, out=m)
-            np.negative(m, out=m)
-            self.buf[self.gd_pos] = m
+            np.multiply(t, t, out=t)
+            np.dot(self.W, t, out=self.gd)
+            np.expm1(self.gd, out=self.gd)
+            np.negative(self.gd, out=self.gd)
         if self.raw_idx.size:
-            self.buf[self.raw_pos] = obs[self.raw_idx]
+            np.take(obs, self.raw_idx, out=self.raw)
         return self.buf
 
 

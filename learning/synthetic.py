@@ -13,15 +13,21 @@ from collections.abc import Hashable, Mapping, Sequence
 
 import numpy as np
 
-from .demonstration import Demonstration, MPLibrary, MovementPrimitive
+from .demonstration import Demonstration, MovementPrimitive, MPLibrary
 from .errors import LearningValueError
 
 __all__ = ["attractor_segment", "attractor_segments", "position_library", "sequence_demonstration"]
 
 
 def attractor_segment(
-    start, goal, fraction: float, rng: np.random.Generator, gain: float = 3.0,
-    dt: float = 0.01, noise: float = 0.0, min_samples: int = 5,
+    start,
+    goal,
+    fraction: float,
+    rng: np.random.Generator,
+    gain: float = 3.0,
+    dt: float = 0.01,
+    noise: float = 0.0,
+    min_samples: int = 5,
 ) -> np.ndarray:
     """One activation of a first-order attractor from ``start`` towards ``goal``.
 
@@ -48,8 +54,14 @@ def attractor_segment(
 
 
 def attractor_segments(
-    goal, n_segments: int, rng: np.random.Generator, spread: float = 1.0,
-    fractions=(0.5, 0.95), noise: float = 0.0, gain: float = 3.0, dt: float = 0.01,
+    goal,
+    n_segments: int,
+    rng: np.random.Generator,
+    spread: float = 1.0,
+    fractions=(0.5, 0.95),
+    noise: float = 0.0,
+    gain: float = 3.0,
+    dt: float = 0.01,
 ) -> list[np.ndarray]:
     """Segments from random starts around ``goal`` (uniform in a cube of half-width
     ``spread``), each switched away at a fraction drawn uniformly from ``fractions``."""
@@ -101,8 +113,12 @@ def sequence_demonstration(
     Demonstration
     """
     dt = 1.0 / rate
-    goal_of = {k: np.asarray(v, dtype=float) + rng.normal(0, goal_noise, len(v))
-               if goal_noise > 0 else np.asarray(v, dtype=float) for k, v in goals.items()}
+    goal_of = {
+        k: np.asarray(v, dtype=float) + rng.normal(0, goal_noise, len(v))
+        if goal_noise > 0
+        else np.asarray(v, dtype=float)
+        for k, v in goals.items()
+    }
     first = goal_of[labels[0]]
     s = first + 1.0 if start is None else np.asarray(start, dtype=float)
     parts, labs = [], []

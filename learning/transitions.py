@@ -412,8 +412,9 @@ def make_estimator(name: str, random_state: int = 0, **params) -> BaseEstimator:
         raise LearningTypeError(f"classifier name must be a str, got {type(name).__name__}")
     key = name.lower()
     if key == "svm":
-        return SVC(**{"kernel": "rbf", "C": 10.0, "gamma": "scale", "random_state": random_state,
-                      **params})
+        return SVC(
+            **{"kernel": "rbf", "C": 10.0, "gamma": "scale", "random_state": random_state, **params}
+        )
     if key == "lr":
         return LogisticRegression(**{"C": 10.0, "max_iter": 1000, **params})
     if key == "klr":
@@ -504,8 +505,10 @@ class FastClassifier:
         self.classes = np.asarray(classes)
         self.n_features = int(n_features)
         self.params = dict(params)
-        self.scaler = None if scaler is None else (
-            np.asarray(scaler[0], dtype=float), np.asarray(scaler[1], dtype=float)
+        self.scaler = (
+            None
+            if scaler is None
+            else (np.asarray(scaler[0], dtype=float), np.asarray(scaler[1], dtype=float))
         )
         self._x = np.empty(self.n_features)
         self._setup()
@@ -538,7 +541,13 @@ class FastClassifier:
 
 
 class _FastSVC(FastClassifier):
-    """libsvm's one-vs-one RBF/linear SVC decision."""
+    """libsvm's one-vs-one RBF/linear SVC decision.
+
+    RBF kernel as ``exp(2γ sv·x - γ|sv|² - γ|x|²)`` (one matrix-vector product instead of an
+    ``(n_sv, d)`` temporary; it differs from libsvm's ``exp(-γ Σ (sv - x)²)`` by rounding
+    only, ~1e-16 relative). Decision values of pair ``(i, j)`` from the dual coefficients,
+    votes to ``i`` when > 0 (else ``j``), the lowest class index wins ties — as libsvm.
+    """
 
     kind = "svc"
 
@@ -562,36 +571,46 @@ class _FastSVC(FastClassifier):
                 W[p_, starts[i] : starts[i + 1]] = dual[j - 1, starts[i] : starts[i + 1]]
                 W[p_, starts[j] : starts[j + 1]] = dual[i, starts[j] : starts[j + 1]]
             b = intercept
-        self._sv = sv
-        self._W = W
-        self._b = b
-        self._pi = np.array([i for i, _ in pairs], dtype=np.intp)
-        self._pj = np.array([j for _, j in pairs], dtype=np.intp)
         self._gamma = float(p["gamma"])
         self._kernel = str(p["kernel"])
-        self._diff = np.empty_like(sv)
+        if self._kernel == "rbf":
+            self._A = np.ascontiguousarray(2.0 * self._gamma * sv)
+            self._c = -self._gamma * np.einsum("ij,ij->i", sv, sv)
+        else:
+            self._A = sv
+            self._c = np.zeros(sv.shape[0])
+        self._W = np.ascontiguousarray(W)
+        self._b = b
+        # votes = base + (dec > 0) @ D: D[p] = e_i - e_j, base = Σ_p e_j (exact small integers)
+        D = np.zeros((len(pairs), nc))
+        base = np.zeros(nc)
+        for p_, (i, j) in enumerate(pairs):
+            D[p_, i] += 1.0
+            D[p_, j] -= 1.0
+            base[j] += 1.0
+        self._D, self._base = D, base
         self._k = np.empty(sv.shape[0])
         self._dec = np.empty(len(pairs))
-        self._votes = np.empty(nc, dtype=np.intp)
+        self._pos = np.empty(len(pairs))
+        self._votes = np.empty(nc)
         self._nc = nc
 
     def _index(self, x) -> int:
+        k = self._k
+        np.dot(self._A, x, out=k)
         if self._kernel == "rbf":
-            np.subtract(self._sv, x, out=self._diff)
-            np.multiply(self._diff, self._diff, out=self._diff)
-            np.sum(self._diff, axis=1, out=self._k)
-            self._k *= -self._gamma
-            np.exp(self._k, out=self._k)
-        else:  # linear
-            np.dot(self._sv, x, out=self._k)
-        np.dot(self._W, self._k, out=self._dec)
-        self._dec += self._b
+            k += self._c
+            k -= self._gamma * np.dot(x, x)
+            np.exp(k, out=k)
+        dec = self._dec
+        np.dot(self._W, k, out=dec)
+        dec += self._b
         if self._nc == 2:
-            return 0 if self._dec[0] > 0 else 1
-        self._votes[:] = 0
-        win = np.where(self._dec > 0, self._pi, self._pj)
-        np.add.at(self._votes, win, 1)
-        return int(np.argmax(self._votes))
+            return 0 if dec[0] > 0 else 1
+        np.greater(dec, 0.0, out=self._pos)
+        np.dot(self._pos, self._D, out=self._votes)
+        self._votes += self._base
+        return int(self._votes.argmax())
 
 
 class _FastLinear(FastClassifier):
@@ -614,33 +633,43 @@ class _FastLinear(FastClassifier):
 
 
 class _FastKernelLogit(FastClassifier):
-    """``argmax(K(x, basis) α + b)`` with an RBF kernel (KLR and IVM)."""
+    """``argmax(K(x, basis) α + b)`` with an RBF kernel (KLR and IVM).
+
+    The kernel is computed as in :class:`_FastSVC` (``exp(2γ B x - γ|B|² - γ|x|²)``).
+    """
 
     kind = "kernel_logit"
 
     def _setup(self) -> None:
         p = self.params
-        self._basis = np.ascontiguousarray(p["basis"], dtype=float)
+        basis = np.ascontiguousarray(p["basis"], dtype=float)
+        self._gamma = float(p["gamma"])
+        self._A = np.ascontiguousarray(2.0 * self._gamma * basis)
+        self._c = -self._gamma * np.einsum("ij,ij->i", basis, basis)
         self._coefT = np.ascontiguousarray(np.asarray(p["coef"], dtype=float).T)
         self._icpt = np.asarray(p["intercept"], dtype=float)
-        self._gamma = float(p["gamma"])
-        self._diff = np.empty_like(self._basis)
-        self._k = np.empty(self._basis.shape[0])
+        self._k = np.empty(basis.shape[0])
         self._f = np.empty(self._coefT.shape[0])
 
     def _index(self, x) -> int:
-        np.subtract(self._basis, x, out=self._diff)
-        np.multiply(self._diff, self._diff, out=self._diff)
-        np.sum(self._diff, axis=1, out=self._k)
-        self._k *= -self._gamma
-        np.exp(self._k, out=self._k)
-        np.dot(self._coefT, self._k, out=self._f)
+        k = self._k
+        np.dot(self._A, x, out=k)
+        k += self._c
+        k -= self._gamma * np.dot(x, x)
+        np.exp(k, out=k)
+        np.dot(self._coefT, k, out=self._f)
         self._f += self._icpt
-        return int(np.argmax(self._f))
+        return int(self._f.argmax())
 
 
 class _FastGMM(FastClassifier):
-    """Bayes decision over per-class Gaussian mixtures (scikit-learn's score_samples)."""
+    """Bayes decision over per-class Gaussian mixtures (scikit-learn's score_samples).
+
+    ``log N(x | μ_k, Σ_k) = -0.5 (d log 2π + |x P_k - μ_k P_k|²) + log det P_k`` with ``P_k``
+    the precision Cholesky factor (full) or ``Σ_k (μ² p) - 2 x (μ p) + x² p`` (diag), as in
+    scikit-learn; all components of all classes are evaluated with one matrix product, then a
+    max-shifted log-sum-exp per class plus the class log prior.
+    """
 
     kind = "gmm"
 
@@ -649,45 +678,58 @@ class _FastGMM(FastClassifier):
         self._cov = str(p["covariance_type"])
         means = np.asarray(p["means"], dtype=float)  # (K, d) all components of all classes
         pc = np.asarray(p["precisions_cholesky"], dtype=float)
-        self._logw = np.asarray(p["log_weights"], dtype=float)  # (K,)
-        self._owner = np.asarray(p["component_class"], dtype=np.intp)  # (K,)
+        logw = np.asarray(p["log_weights"], dtype=float)  # (K,)
+        owner = np.asarray(p["component_class"], dtype=np.intp)  # (K,)
         self._prior = np.asarray(p["class_log_prior"], dtype=float)
         nc = self._prior.size
-        d = means.shape[1]
-        self._bounds = np.r_[0, np.cumsum(np.bincount(self._owner, minlength=nc))]
+        K, d = means.shape
+        order = np.argsort(owner, kind="stable")
+        if not np.array_equal(order, np.arange(K)):
+            raise LearningValueError("GMM components must be grouped by class")
+        self._starts = np.r_[0, np.cumsum(np.bincount(owner, minlength=nc))][:-1]
+        self._owner = owner
         if self._cov == "full":
-            self._pc = np.ascontiguousarray(pc)  # (K, d, d)
-            self._mupc = np.einsum("kd,kde->ke", means, pc)
-            self._logdet = np.sum(np.log(np.diagonal(pc, axis1=1, axis2=2)), axis=1)
-            self._y = np.empty((means.shape[0], d))
+            # y_k = x P_k - μ_k P_k for all k at once: x @ [P_1 | P_2 | ...]
+            self._P = np.ascontiguousarray(pc.transpose(1, 0, 2).reshape(d, K * d))
+            self._muP = np.einsum("kd,kde->ke", means, pc).ravel()
+            self._y = np.empty(K * d)
+            self._sum = np.kron(np.eye(K), np.ones(d))  # (K, K d): per-component sums
+            logdet = np.sum(np.log(np.diagonal(pc, axis1=1, axis2=2)), axis=1)
         else:  # diag
             prec = pc**2
             self._c0 = np.sum(means**2 * prec, axis=1)
-            self._mp = np.ascontiguousarray(means * prec)
+            self._mp2 = np.ascontiguousarray(-2.0 * means * prec)
             self._prec = np.ascontiguousarray(prec)
-            self._logdet = np.sum(np.log(pc), axis=1)
             self._x2 = np.empty(d)
-        self._lp = np.empty(means.shape[0])
-        self._const = d * np.log(2 * np.pi)
+            logdet = np.sum(np.log(pc), axis=1)
+        self._offset = -0.5 * d * np.log(2 * np.pi) + logdet + logw
+        self._lp = np.empty(K)
+        self._m = np.empty(nc)
         self._j = np.empty(nc)
 
     def _index(self, x) -> int:
+        lp = self._lp
         if self._cov == "full":
-            for k in range(self._pc.shape[0]):
-                y = self._y[k]
-                np.dot(x, self._pc[k], out=y)
-                y -= self._mupc[k]
-                self._lp[k] = np.dot(y, y)
+            y = self._y
+            np.dot(x, self._P, out=y)
+            y -= self._muP
+            y *= y
+            np.dot(self._sum, y, out=lp)
         else:
             np.multiply(x, x, out=self._x2)
-            self._lp[:] = self._c0 - 2.0 * (self._mp @ x) + self._prec @ self._x2
-        lw = -0.5 * (self._const + self._lp) + self._logdet + self._logw
-        for c in range(self._j.size):
-            seg = lw[self._bounds[c] : self._bounds[c + 1]]
-            m = seg.max()
-            self._j[c] = np.log(np.sum(np.exp(seg - m))) + m if np.isfinite(m) else m
-        self._j += self._prior
-        return int(np.argmax(self._j))
+            np.dot(self._prec, self._x2, out=lp)
+            lp += self._mp2 @ x
+            lp += self._c0
+        lp *= -0.5
+        lp += self._offset
+        m = np.maximum.reduceat(lp, self._starts)
+        lp -= m[self._owner]
+        np.exp(lp, out=lp)
+        j = np.add.reduceat(lp, self._starts)
+        np.log(j, out=j)
+        j += m
+        j += self._prior
+        return int(j.argmax())
 
 
 class _FastConstant(FastClassifier):
@@ -699,8 +741,9 @@ class _FastConstant(FastClassifier):
         return 0
 
 
-_FAST_KINDS = {c.kind: c for c in (_FastSVC, _FastLinear, _FastKernelLogit, _FastGMM,
-                                   _FastConstant)}
+_FAST_KINDS = {
+    c.kind: c for c in (_FastSVC, _FastLinear, _FastKernelLogit, _FastGMM, _FastConstant)
+}
 
 
 def fast_from_arrays(kind: str, classes, n_features: int, arrays: dict) -> FastClassifier:

@@ -604,7 +604,7 @@ class SimServer:
         if bus is None:
             return
         try:
-            if self._fast_virtual:
+            if self._fast_virtual and not msg.is_error_frame:
                 self._virtual_send(bus, msg)
             else:
                 bus.send(msg, timeout=0.1)

@@ -13,8 +13,9 @@ def branching_demos():
     """Six demonstrations of two sequences sharing the prefix 0 1: 0 1 2 3 and 0 1 3 2."""
     rng = np.random.default_rng(0)
     return [
-        sequence_demonstration([0, 1, 2, 3] if d % 2 else [0, 1, 3, 2], GOALS, rng,
-                               noise=0.002, name=f"demo{d}")
+        sequence_demonstration(
+            [0, 1, 2, 3] if d % 2 else [0, 1, 3, 2], GOALS, rng, noise=0.002, name=f"demo{d}"
+        )
         for d in range(6)
     ]
 

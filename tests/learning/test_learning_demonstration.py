@@ -26,8 +26,9 @@ def test_segments_and_transition_points_from_per_sample_labels():
 def test_select_concatenates_channel_columns():
     d = demo()
     x = d.select([("joint_angles", (6,)), ("tool_position", None)])
-    np.testing.assert_array_equal(x, np.column_stack((d.channel("joint_angles")[:, 6],
-                                                      d.channel("tool_position"))))
+    np.testing.assert_array_equal(
+        x, np.column_stack((d.channel("joint_angles")[:, 6], d.channel("tool_position")))
+    )
 
 
 def test_channels_are_read_only_copies():
@@ -62,11 +63,15 @@ def test_missing_channel_error_lists_available_channels():
 
 
 def test_mp_library_selections_and_roundtrip():
-    lib = MPLibrary([
-        MovementPrimitive("reach", task={"tool_position": None}, features=["hand"], frame="world"),
-        MovementPrimitive("wrist", task=[("joint_angles", (6,))]),
-        MovementPrimitive("close", goal_distance=False, features="hand"),
-    ])
+    lib = MPLibrary(
+        [
+            MovementPrimitive(
+                "reach", task={"tool_position": None}, features=["hand"], frame="world"
+            ),
+            MovementPrimitive("wrist", task=[("joint_angles", (6,))]),
+            MovementPrimitive("close", goal_distance=False, features="hand"),
+        ]
+    )
     d = demo()
     assert lib["reach"].task_state(d).shape == (8, 3)
     assert lib["wrist"].task_state(d).shape == (8, 1)

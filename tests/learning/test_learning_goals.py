@@ -124,7 +124,7 @@ def test_goal_minimises_cost_against_brute_force():
         u = rng.normal(size=m)
         g = goal_from_predictions(a, u)
 
-        def J(s):
+        def J(s, a=a, u=u):
             d = np.abs(s - u)
             d[(a > 0) & (s >= u)] = 0
             d[(a < 0) & (s <= u)] = 0

@@ -1,5 +1,7 @@
 """Sequence graphs: local, fully connected, global (folding, tails, merging)."""
 
+import itertools
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -152,7 +154,7 @@ def test_wrong_number_of_transition_points_is_rejected():
 
 
 def _no_repeats(seq):
-    return all(a != b for a, b in zip(seq, seq[1:], strict=False))
+    return all(a != b for a, b in itertools.pairwise(seq))
 
 
 sequences = st.lists(
@@ -162,7 +164,7 @@ sequences = st.lists(
 )
 
 
-@settings(max_examples=150, deadline=None, derandomize=True)
+@settings(max_examples=150, deadline=None, derandomize=True, database=None)
 @given(sequences)
 def test_every_demonstrated_sequence_is_accepted_by_its_graphs(seqs):
     for build in (global_graph, local_graph):
@@ -173,7 +175,7 @@ def test_every_demonstrated_sequence_is_accepted_by_its_graphs(seqs):
             assert [g.nodes[n] for n in w] == s, d
 
 
-@settings(max_examples=100, deadline=None, derandomize=True)
+@settings(max_examples=100, deadline=None, derandomize=True, database=None)
 @given(sequences)
 def test_global_graph_accepts_no_more_than_local_graph(seqs):
     g, loc = global_graph(seqs), local_graph(seqs)

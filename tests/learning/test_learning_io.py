@@ -14,10 +14,10 @@ from learning.transitions import ESTIMATORS
 
 @pytest.mark.parametrize("classifier", ESTIMATORS)
 @pytest.mark.parametrize("graph", ["global", "full"])
-def test_save_load_gives_the_same_decisions(tmp_path, branching_demos, library, classifier,
-                                            graph):
-    skill = Skill(graph=graph, classifier=classifier, standardize=classifier == "lr",
-                  max_samples_per_node=500).fit(branching_demos, library)
+def test_save_load_gives_the_same_decisions(tmp_path, branching_demos, library, classifier, graph):
+    skill = Skill(
+        graph=graph, classifier=classifier, standardize=classifier == "lr", max_samples_per_node=500
+    ).fit(branching_demos, library)
     loaded = load_skill(save_skill(skill, tmp_path / "skill.npz"))
     for demo in branching_demos[:2]:
         obs = skill.observations(demo)
@@ -59,13 +59,13 @@ def saved(tmp_path, branching_demos, library):
 
 def test_foreign_format_is_named(saved, tmp_path):
     p = _rewrite_header(saved, tmp_path / "f.npz", lambda h, a: h.update(format="other"))
-    with pytest.raises(SkillFileError, match="foreign file.*'other'"):
+    with pytest.raises(SkillFileError, match=r"foreign file.*'other'"):
         load_skill(p)
 
 
 def test_newer_version_is_rejected(saved, tmp_path):
     p = _rewrite_header(saved, tmp_path / "v.npz", lambda h, a: h.update(version=99))
-    with pytest.raises(SkillFileError, match="unsupported .* version 99"):
+    with pytest.raises(SkillFileError, match=r"unsupported .* version 99"):
         load_skill(p)
 
 
@@ -76,8 +76,7 @@ def test_missing_array_is_named(saved, tmp_path):
 
 
 def test_wrong_goal_shape_is_named(saved, tmp_path):
-    p = _rewrite_header(saved, tmp_path / "g.npz",
-                        lambda h, a: a.update({"goals/0": np.zeros(5)}))
+    p = _rewrite_header(saved, tmp_path / "g.npz", lambda h, a: a.update({"goals/0": np.zeros(5)}))
     with pytest.raises(SkillFileError, match="task dimensions"):
         load_skill(p)
 

@@ -1,22 +1,28 @@
 """The learned skill end to end: fit, runner, graph choices."""
 
+import itertools
+
 import numpy as np
 import pytest
 
 from learning.demonstration import Demonstration, MovementPrimitive, MPLibrary
-from learning.errors import DemonstrationError, LearningTypeError, LearningValueError, NotFittedError
+from learning.errors import (
+    DemonstrationError,
+    LearningTypeError,
+    LearningValueError,
+    NotFittedError,
+)
 from learning.skill import Skill, SkillRunner
 from learning.synthetic import sequence_demonstration
 from learning.transitions import ESTIMATORS
 
 
 def switches(labels):
-    return [labels[0]] + [b for a, b in zip(labels, labels[1:], strict=False) if a != b]
+    return [labels[0]] + [b for a, b in itertools.pairwise(labels) if a != b]
 
 
 @pytest.mark.parametrize("classifier", ESTIMATORS)
-def test_global_skill_reproduces_every_demonstrated_sequence(branching_demos, library,
-                                                            classifier):
+def test_global_skill_reproduces_every_demonstrated_sequence(branching_demos, library, classifier):
     skill = Skill(classifier=classifier, max_samples_per_node=600).fit(branching_demos, library)
     for demo in branching_demos:
         out = skill.runner().run(skill.observations(demo))
@@ -90,16 +96,21 @@ def test_extra_feature_channels_and_shared_features_feed_the_classifiers(goals):
         return (labels == 1).astype(float)[:, None]  # "hand closed" during MP 1
 
     demos = [
-        sequence_demonstration([0, 1, 2], goals, rng, extra_channels={"hand": gripper,
-                                                                      "object": lambda l, p:
-                                                                      np.ones((len(l), 2))})
+        sequence_demonstration(
+            [0, 1, 2],
+            goals,
+            rng,
+            extra_channels={"hand": gripper, "object": lambda l, p: np.ones((len(l), 2))},
+        )
         for _ in range(3)
     ]
-    lib = MPLibrary([
-        MovementPrimitive(0, task="position"),
-        MovementPrimitive(1, task="position", features="hand"),
-        MovementPrimitive(2, task="position"),
-    ])
+    lib = MPLibrary(
+        [
+            MovementPrimitive(0, task="position"),
+            MovementPrimitive(1, task="position", features="hand"),
+            MovementPrimitive(2, task="position"),
+        ]
+    )
     skill = Skill(shared_features=["object"]).fit(demos, lib)
     n0 = skill.graph_.nodes_of(0)[0]
     assert skill.fast_[n0].n_features == 1 + 1 + 1 + 2  # gd(0), gd(1), hand, object
@@ -158,6 +169,5 @@ def test_string_labels_work_end_to_end():
     goals = {"reach": [0, 0, 0], "lift": [0, 0, 1], "place": [1, 0, 1]}
     demos = [sequence_demonstration(["reach", "lift", "place"], goals, rng) for _ in range(2)]
     skill = Skill(classifier="lr").fit(demos, MPLibrary.uniform(goals, task="position"))
-    assert switches(skill.runner().run(skill.observations(demos[0]))) == ["reach", "lift",
-                                                                           "place"]
+    assert switches(skill.runner().run(skill.observations(demos[0]))) == ["reach", "lift", "place"]
     assert isinstance(demos[0], Demonstration)

@@ -369,3 +369,52 @@ def test_pendulum_model_shapes():
     q = np.zeros(4)
     assert m.gravity(q).shape == (4,) and m.tool_pose(q).shape == (4, 4) and m.jacobian(q).shape == (6, 4)
     assert SAFETY_ACTIVE == 2
+
+
+# ---------------------------------------------------------------------- activation
+def test_loop_waits_for_activation_when_not_required():
+    arm = _arm()
+    arm.safety_mode = SAFETY_IDLE
+    r = ManualRunner(arm, [GravityCompensation(arm.model)], require_active=False, activate_timeout=0.1)
+    r.step(10)
+    assert not r.state.armed and arm.commands == 10  # torques go out (the pucks ignore them)
+    arm.safety_mode = SAFETY_ACTIVE
+    r.step(5)
+    assert r.state.armed and r.state.armed_tick == 10 and r.state.armed_t == pytest.approx(0.02)
+    arm.safety_mode = SAFETY_IDLE  # a drop after activation is a fault
+    with pytest.raises(SafetyFault):
+        r.step(1)
+
+
+def test_activation_timeout():
+    arm = _arm()
+    arm.safety_mode = SAFETY_IDLE
+    r = ManualRunner(arm, [], require_active=False, activate_timeout=0.01)
+    with pytest.raises(SafetyFault, match="not ACTIVE after"):
+        r.step(10)
+    assert arm.safe_stops >= 1
+
+
+def test_estop_faults_even_before_activation():
+    arm = _arm()
+    arm.safety_mode = SAFETY_ESTOP
+    r = ManualRunner(arm, [], require_active=False)
+    with pytest.raises(SafetyFault) as ei:
+        r.step(1)
+    assert ei.value.code == "estop"
+
+
+def test_lost_mode_reply_is_not_activation():
+    arm = _arm()
+    arm.safety_mode = SAFETY_IDLE
+    r = ManualRunner(arm, [], require_active=False)
+    arm.safety_mode = None  # the MODE reply was lost (the io polls safety)
+    r.step(1)
+    assert not r.state.armed
+    arm.safety_mode = SAFETY_IDLE
+    r.step(3)  # still waiting, no fault
+    assert not r.state.armed
+    no_poll = FakeArm(7, poll_safety=False)
+    r2 = ManualRunner(no_poll, [])
+    r2.step(1)
+    assert r2.state.armed  # nobody polls: powered as far as the loop can tell

@@ -10,13 +10,18 @@ from typing import Any
 
 import numpy as np
 
-from wamctl.control.blocks import CONTINUOUS_TORQUE_WAM7W, GravityCompensation, ToolDrift, TorqueLimits
+from wamctl.control.blocks import (
+    CONTINUOUS_TORQUE_WAM7W,
+    GravityCompensation,
+    ToolDrift,
+    TorqueLimits,
+)
 from wamctl.control.clock import Clock
 from wamctl.control.estimation import SteadyStateVelocityFilter
 from wamctl.control.loop import LoopRunner
 from wamctl.control.state import ControlState
 from wamctl.control.stats import Watchdog
-from wamctl.errors import ConfigurationError
+from wamctl.errors import ConfigurationError, WamError
 
 __all__ = ["TL1_DEFAULT", "arm_estimator", "arm_torque_limits", "run_gravity_compensation"]
 
@@ -99,7 +104,8 @@ def run_gravity_compensation(
     Raises
     ------
     SafetyFault, WatchdogError, ControlError, BusError
-        After the arm was stopped safely.
+        After the arm was stopped safely; the exception carries ``.summary`` (the same dict,
+        up to the fault).
     """
     if seconds is not None and not seconds > 0:
         raise ConfigurationError(f"seconds must be positive (or None: until Ctrl-C), got {seconds!r}")
@@ -136,6 +142,15 @@ def run_gravity_compensation(
         runner.stop()
         summary = runner.join(5.0)
         interrupted = True
+    except WamError as exc:
+        # the arm is already stopped; keep what was measured for the caller (bench, CLI)
+        exc.summary = _result(runner, runner.summary(), drift, limits, q_start, period, False)
+        raise
+    return _result(runner, summary, drift, limits, q_start, period, interrupted)
+
+
+def _result(runner: LoopRunner, summary: dict[str, Any], drift: ToolDrift, limits: TorqueLimits,
+            q_start: np.ndarray, period: float, interrupted: bool) -> dict[str, Any]:
     st = runner.state
     summary.update(
         tool_drift_m=drift.max_drift,

@@ -79,6 +79,8 @@ class _Engine:
         self.activate_timeout = activate_timeout
         self.fault_reason = fault_reason
         self.n = int(robot.n_dof)
+        # a robot io that polls the safety MODE reports None when the reply was lost
+        self._polls_safety = bool(getattr(robot, "poll_safety", False))
         self.state = ControlState(self.n, self.period)
         self.stats = TickStats(stats_capacity)
         self._cmd0 = np.zeros(self.n)
@@ -105,11 +107,13 @@ class _Engine:
         np.copyto(st.q, reading.q)
         mode = getattr(reading, "safety_mode", None)
         st.safety_mode = mode
-        if mode is None or mode == SAFETY_ACTIVE:
+        if mode == SAFETY_ACTIVE or (mode is None and not self._polls_safety):
             if not st.armed:
                 st.armed = True
                 st.armed_tick = st.tick
                 st.armed_t = deadline - self._t0
+        elif mode is None:
+            pass  # the MODE reply of this tick was lost: judged on the next one
         elif mode == SAFETY_ESTOP or st.armed or self.require_active:
             self._raise_safety(mode)
         elif self.activate_timeout is not None and deadline - self._t0 > self.activate_timeout:
@@ -190,7 +194,7 @@ class _Engine:
             self.robot.safe_stop()
             self.stopped_safely = True
             return None
-        except BaseException as exc:  # noqa: BLE001 - reported via the cause chain
+        except BaseException as exc:
             return exc
 
     def finish(self) -> None:
@@ -407,7 +411,7 @@ class LoopRunner:
         wall0 = time.perf_counter()
         try:
             self.granted = clock.enter_thread(eng.period)
-        except BaseException as exc:  # noqa: BLE001
+        except BaseException as exc:
             self._error = exc
             self._started.set()
             return
@@ -422,12 +426,12 @@ class LoopRunner:
                         on_tick(eng.state)
                     if max_ticks is not None and eng.state.tick >= max_ticks:
                         break
-            except BaseException as exc:  # noqa: BLE001 - raised to the caller in join()
+            except BaseException as exc:
                 self._error = _fail(eng, exc)
                 return
             try:
                 eng.finish()
-            except BaseException as exc:  # noqa: BLE001
+            except BaseException as exc:
                 self._error = exc
         finally:
             eng.stats.cpu_s = time.thread_time() - cpu0
@@ -511,7 +515,7 @@ class ManualRunner:
                 eng.tick(self.clock, deadline, wake, skipped)
             except BaseException as exc:
                 self._dead = exc
-                raise _fail(eng, exc)
+                raise _fail(eng, exc)  # noqa: B904 - the same exception, re-raised
         return eng.state
 
     def stop(self) -> None:

@@ -29,7 +29,7 @@ import can
 import numpy as np
 
 from wamctl.bus import Dispatcher
-from wamctl.devices.puck import Puck
+from wamctl.devices.puck import Puck, reply_matcher
 from wamctl.devices.safety import SafetyModule
 from wamctl.errors import ConfigurationError, ControlError, WamError
 from wamctl.puck import codec
@@ -45,6 +45,7 @@ log = logging.getLogger(__name__)
 DEFAULT_TICK_TIMEOUT = 0.0015
 _SAFETY_REPLY_ID = can_id(SAFETY_ID, int(Group.OTHER), group=True)  # 0x546
 _MODE_ID = 8
+_STAT_ID = 5
 
 
 class JointReading:
@@ -184,6 +185,7 @@ class LowLevelWam:
         self._index = {pid: i for i, pid in enumerate(self.ids)}
         pos_group = int(Group.MOTOR_POSITION)
         self._pos_keys = tuple((pid, pos_group) for pid in self.ids)
+        self._stat_keys = tuple((pid, int(Group.OTHER)) for pid in self.ids)
         self._safety_key = (safety.id, int(Group.OTHER)) if safety is not None else None
         self._needed_plain = {k: 1 for k in self._pos_keys}
         self._needed_safety = dict(self._needed_plain)
@@ -332,8 +334,12 @@ class LowLevelWam:
         """ACTIVE has been seen in a polled update since the last fault."""
         return self._armed
 
-    def safe_stop(self) -> bool:
-        """Best effort: zero torques, then MODE := IDLE to group 4. Never raises WamError.
+    def safe_stop(self, confirm_timeout: float = 0.02) -> bool:
+        """Best effort: zero torques, MODE := IDLE to group 4, then confirm. Never raises WamError.
+
+        The confirmation is a GET STAT to group 4: when a puck's reply arrives it has
+        processed the MODE IDLE before it. At most ``confirm_timeout`` seconds are spent
+        waiting (silent pucks are logged, not raised).
 
         Returns
         -------
@@ -350,7 +356,19 @@ class LowLevelWam:
             self.dispatcher.send(codec.make_set(int(Group.WAM), _MODE_ID, int(MotorMode.IDLE), group=True))
         except WamError as exc:
             log.warning("safe_stop: MODE IDLE not sent: %s", exc)
-            ok = False
+            return False
+        # confirm: a GET STAT to group 4 is answered only after each puck processed the SET
+        # (pucks handle frames in order); silent pucks only cost the short window
+        try:
+            got = self.dispatcher.request(
+                codec.make_get(int(Group.WAM), _STAT_ID, group=True), self._stat_keys,
+                confirm_timeout, match=reply_matcher(_STAT_ID), partial=True,
+            )
+            if len(got) < len(self._stat_keys):
+                log.warning("safe_stop: pucks %s did not confirm MODE IDLE",
+                            sorted(set(self.ids) - {k[0] for k in got}))
+        except WamError as exc:
+            log.warning("safe_stop: MODE IDLE not confirmed: %s", exc)
         return ok
 
     # ------------------------------------------------------------------ zeroing

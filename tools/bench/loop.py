@@ -1,0 +1,256 @@
+"""Benchmark: the 500 Hz control loop in real time against ``wamctl sim serve`` in its own process.
+
+Prints ONE JSON object. The control loop runs gravity compensation over python-can-remote
+(``remote:ws://127.0.0.1:PORT/``) against the emulator in a separate process (real time, its
+physics on its own paced thread). Next to it, in the same run and under the same load (the
+emulator process stays up and steps its physics throughout), a *bare* loop runs the same
+:class:`~wamctl.control.LoopRunner` and :class:`~wamctl.control.RealTimeClock` (same
+sleeping strategy) with a robot io that does nothing. The bare loop is measured half before
+and half after the control loop, so slow drifts of the VM's steal time hit both alike.
+
+Figures (targets from the issue):
+
+* ``p99_lateness_ratio``: control p99 lateness / bare p99 lateness, target ≤ 1.2;
+* ``missed_replies_per_1e4``: missing position replies per 10⁴ ticks, target 0;
+* ``cpu_us_per_tick``: process CPU (control thread + bus reader thread + spin) per tick,
+  next to the bare loop's (the spin alone) and the control thread's share;
+* ``stretch_1khz``: the same at 1 kHz (shorter run), reported, not a target.
+
+Lateness is wake-up time minus deadline (hybrid sleep + spin; see
+``shared/notes/transport_and_timing.md``). This VM's host steals CPU: trust the ratio, not
+the absolute tails.
+
+Usage::
+
+    python tools/bench/loop.py [--seconds 60] [--quick] [--no-1khz] [--no-sched-fifo] [--cpu N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import signal
+import subprocess
+import sys
+import time
+from typing import Any
+
+import numpy as np
+
+
+class NullIO:
+    """A robot io that does no work: the bare loop's stand-in for LowLevelWam."""
+
+    class _Reading:
+        def __init__(self, n: int) -> None:
+            self.q = np.zeros(n)
+            self.dq = np.zeros(n)
+            self.n_missing = 0
+            self.safety_mode = None
+
+    def __init__(self, n: int = 7) -> None:
+        self.n_dof = n
+        self._r = self._Reading(n)
+
+    def update(self, timeout: float) -> Any:
+        return self._r
+
+    def command_torques(self, jt: np.ndarray) -> None:
+        pass
+
+    def safe_stop(self) -> bool:
+        return True
+
+
+def start_sim(seed: int) -> tuple[subprocess.Popen, dict]:
+    cmd = [sys.executable, "-m", "wamctl", "sim", "serve", "--port", "0", "--json", "--seed", str(seed)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert proc.stdout is not None
+    line = proc.stdout.readline()
+    if not line:
+        err = proc.stderr.read() if proc.stderr else ""
+        proc.kill()
+        raise RuntimeError(f"wamctl sim serve did not start: {err[-2000:]}")
+    return proc, json.loads(line)
+
+
+def stop_sim(proc: subprocess.Popen) -> None:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(5)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(5)
+
+
+def make_clock(args: argparse.Namespace):
+    from wamctl.control import RealTimeClock
+
+    return RealTimeClock(spin=args.spin_us * 1e-6, sched_fifo=not args.no_sched_fifo, cpu=args.cpu)
+
+
+def bare_run(args: argparse.Namespace, period: float, seconds: float) -> dict[str, Any]:
+    from wamctl.control import LoopRunner, Watchdog
+
+    runner = LoopRunner(NullIO(), [], make_clock(args), period=period,
+                        watchdog=Watchdog(max_missed=10**9, max_late=10**9), on_stop="none",
+                        stats_capacity=int(seconds / period) + 16)
+    c0 = time.process_time()
+    s = runner.run(seconds=seconds, timeout=seconds + 30)
+    s["process_cpu_s"] = time.process_time() - c0
+    s["lateness_raw"] = runner.stats.lateness[runner.stats.window()].copy()
+    return s
+
+
+def control_run(args: argparse.Namespace, period: float, seconds: float, seed: int) -> tuple[dict, dict]:
+    """Start the emulator process, connect, bare/2 + gravity comp + bare/2. Returns (control, bare)."""
+    from wamctl.bus import Dispatcher, open_bus
+    from wamctl.control import Watchdog
+    from wamctl.control.apps import run_gravity_compensation
+    from wamctl.dynamics import WamDynamics
+    from wamctl.errors import WamError
+    from wamctl.robot import connect
+
+    proc, info = start_sim(seed)
+    try:
+        bus = open_bus(info["url"])
+        d = Dispatcher(bus)
+        try:
+            robot = connect(d, wake_settle=0.1, ft=False)
+            dyn = WamDynamics()
+            bare1 = bare_run(args, period, seconds / 2)
+            c0 = time.process_time()
+            try:
+                res = run_gravity_compensation(
+                    robot.wam, seconds=seconds, clock=make_clock(args), dynamics=dyn, period=period,
+                    # the watchdog stays on (default 5 missed in a row); lateness is measured,
+                    # not policed, so that the bare and the control loop are compared alike
+                    watchdog=Watchdog(max_missed=args.max_missed, max_late=10**6),
+                    activate_timeout=10.0, stats_capacity=int((seconds + 12) / period),
+                )
+                res["error"] = None
+            except WamError as exc:
+                res = dict(getattr(exc, "summary", {}))
+                res["error"] = f"{type(exc).__name__}: {exc}"
+            res["process_cpu_s"] = time.process_time() - c0
+            bare2 = bare_run(args, period, seconds / 2)
+        finally:
+            d.close()
+            bus.shutdown()
+    finally:
+        stop_sim(proc)
+    lat = np.concatenate([bare1.pop("lateness_raw"), bare2.pop("lateness_raw")]) * 1e6
+    bare = {
+        "ticks": bare1["ticks"] + bare2["ticks"],
+        "late_ticks": bare1["late_ticks"] + bare2["late_ticks"],
+        "skipped_deadlines": bare1["skipped_deadlines"] + bare2["skipped_deadlines"],
+        "lateness_us": {
+            "p50": float(np.percentile(lat, 50)), "p90": float(np.percentile(lat, 90)),
+            "p99": float(np.percentile(lat, 99)), "p999": float(np.percentile(lat, 99.9)),
+            "max": float(lat.max()),
+        },
+        "cpu_us_per_tick": (bare1["process_cpu_s"] + bare2["process_cpu_s"])
+        / max(1, bare1["ticks"] + bare2["ticks"]) * 1e6,
+        "p99_first_half_us": bare1["lateness_us"]["p99"],
+        "p99_second_half_us": bare2["lateness_us"]["p99"],
+        "clock": bare1["clock"],
+    }
+    return res, bare
+
+
+def figures(res: dict, bare: dict, period: float) -> dict[str, Any]:
+    ticks = max(1, res.get("ticks", 0))
+    lat = res.get("lateness_us") or {"p99": float("nan")}
+    ratio = lat["p99"] / max(bare["lateness_us"]["p99"], 1e-3)
+    missed = res.get("missed_replies", 0) / ticks * 1e4
+    failed = res.get("error") is not None
+    return {
+        "p99_lateness_ratio": {"value": ratio, "target": 1.2, "ok": bool(ratio <= 1.2 and not failed)},
+        "missed_replies_per_1e4": {"value": missed, "target": 0,
+                                   "ok": bool(res.get("missed_replies", 0) == 0 and not failed)},
+        "completed": {"value": not failed, "error": res.get("error")},
+        "cpu_us_per_tick": {"value": res["process_cpu_s"] / ticks * 1e6,
+                            "bare_loop": bare["cpu_us_per_tick"],
+                            "control_thread": res.get("cpu_us_per_tick")},
+        "control": {"period_s": period, **{k: res.get(k) for k in (
+            "ticks", "active_seconds", "late_ticks", "missed_replies", "missed_reply_ticks",
+            "skipped_deadlines", "lateness_us", "work_us", "period_measured_s", "rate_hz",
+            "tool_drift_m")}},
+        "bare": {k: v for k, v in bare.items() if k != "clock"},
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--seconds", type=float, default=60.0, help="control-loop seconds at 500 Hz (default 60)")
+    p.add_argument("--quick", action="store_true", help="10 s instead")
+    p.add_argument("--no-1khz", action="store_true", help="skip the 1 kHz stretch run")
+    p.add_argument("--no-sched-fifo", action="store_true", help="do not ask for SCHED_FIFO")
+    p.add_argument("--cpu", type=int, default=None, help="pin the control thread to this CPU")
+    p.add_argument("--spin-us", type=float, default=350.0, help="spin margin before each deadline (µs)")
+    p.add_argument("--max-missed", type=int, default=5,
+                   help="watchdog: missed-reply ticks in a row that stop the run (default 5)")
+    args = p.parse_args(argv)
+    seconds = 10.0 if args.quick else float(args.seconds)
+
+    import can
+    import mujoco
+    import pinocchio
+
+    import wamctl
+
+    t0 = time.time()
+    res, bare = control_run(args, 0.002, seconds, seed=0)
+    out: dict[str, Any] = figures(res, bare, 0.002)
+    if not args.no_1khz:
+        try:
+            r1, b1 = control_run(args, 0.001, max(5.0, seconds / 3), seed=1)
+            f1 = figures(r1, b1, 0.001)
+            out["stretch_1khz"] = {
+                "p99_lateness_ratio": f1["p99_lateness_ratio"],
+                "missed_replies_per_1e4": f1["missed_replies_per_1e4"],
+                "cpu_us_per_tick": f1["cpu_us_per_tick"],
+                "control": f1["control"],
+                "bare": f1["bare"],
+            }
+        except Exception as exc:  # a stretch goal: report the failure, keep the 500 Hz figures
+            out["stretch_1khz"] = {"error": f"{type(exc).__name__}: {exc}"}
+    clock = res.get("clock", {})
+    try:
+        load = os.getloadavg()
+    except OSError:  # pragma: no cover
+        load = None
+    out["conditions"] = {
+        "machine": platform.machine(),
+        "platform": platform.platform(),
+        "cpus": os.cpu_count(),
+        "python": platform.python_version(),
+        "versions": {"wamctl": wamctl.__version__, "python-can": can.__version__,
+                     "mujoco": mujoco.__version__, "pinocchio": pinocchio.__version__,
+                     "numpy": np.__version__},
+        "transport": "python-can-remote over 127.0.0.1, emulator in its own process (real time)",
+        "controller": "gravity compensation (Pinocchio) + tool drift probe + torque limits, "
+                      "steady-state Kalman velocity filter",
+        "period_s": 0.002,
+        "seconds": seconds,
+        "bare_loop": "same LoopRunner + RealTimeClock, robot io without work, half before and half after",
+        "sched_fifo_requested": not args.no_sched_fifo,
+        "sched_fifo_granted": bool(clock.get("sched_fifo", False)),
+        "cpu_pinned": clock.get("cpu"),
+        "timer_slack_ns": clock.get("timer_slack_ns"),
+        "gc_frozen": bool(clock.get("gc_frozen", False)),
+        "spin_us": args.spin_us,
+        "watchdog_max_missed": args.max_missed,
+        "loadavg": load,
+        "wall_s": time.time() - t0,
+    }
+    json.dump(out, sys.stdout)
+    sys.stdout.write("\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,220 @@
+#!/usr/bin/env python3
+"""Benchmark: the emulator's lockstep speed and its CPU share in real time.
+
+Prints one JSON object.
+
+* ``lockstep_realtime_factor``: simulated seconds per wall second of an in-process lockstep
+  SimServer (arm + hand, 500 Hz control, 1 kHz physics) driven by a minimal raw-frame host
+  loop that does a full control cycle each tick: GET P to 0x404 through a
+  :class:`wamctl.bus.Dispatcher`, the seven replies, two packed torque frames (a joint PD on
+  counts). The arm is woken, zeroed and ACTIVE (TORQUE mode) as in normal use. Target ≥ 10×
+  (stretch 20×). Also reported across two processes (``wamctl sim serve --lockstep`` over
+  python-can-remote) for information.
+* ``realtime_cpu_share``: CPU time of a real-time ``wamctl sim serve`` process divided by wall
+  time, idle and while a host in this process runs a 500 Hz control cycle against it
+  (reported, no target; it includes python-can-remote's threads).
+
+The median of ``--repeats`` runs is taken; the VM is noisy (see
+``shared/notes/transport_and_timing.md``). ``--quick`` shortens everything.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import numpy as np  # noqa: E402
+from _common import conditions, target  # noqa: E402
+
+from wamctl.bus import Dispatcher, open_bus  # noqa: E402
+from wamctl.models import config as C  # noqa: E402
+from wamctl.puck import codec  # noqa: E402
+from wamctl.puck.ids import ARM_IDS, Group  # noqa: E402
+
+KEYS = [(n, Group.MOTOR_POSITION) for n in ARM_IDS]
+HOME = C.J2MP_WAM7W @ np.asarray(C.HOME_WAM7W) * 4096 / (2 * math.pi)
+
+
+class RawHost:
+    """Wake, zero, activate, then full control cycles, with the codec and a Dispatcher only."""
+
+    def __init__(self, spec: str):
+        self.bus = open_bus(spec)
+        self.d = Dispatcher(self.bus)
+        self.get_p = codec.make_get_positions()
+        self.prev = None
+
+    def get(self, node: int, prop: int) -> int:
+        r = self.d.request(codec.make_get(node, prop), [(node, Group.OTHER)], timeout=1.0,
+                           match=lambda m: m.data[0] == 0x80 | prop)
+        return codec.decode_reply(r[(node, Group.OTHER)].data, prop)
+
+    def bring_up(self) -> None:
+        for n in ARM_IDS:
+            self.d.send(codec.make_set(n, 5, 2))
+            time.sleep(0.01)
+        deadline = time.monotonic() + 3.0
+        for n in ARM_IDS:
+            while True:
+                try:
+                    if self.get(n, 5) == 2:
+                        break
+                except TimeoutError:
+                    pass
+                if time.monotonic() > deadline:
+                    raise RuntimeError(f"puck {n} did not wake")
+        self.d.send(codec.make_set(10, 55, 5))  # IFAULT
+        for n, c in zip(ARM_IDS, HOME):
+            self.d.send(codec.make_set(n, 48, math.floor(c)))
+        self.d.send(codec.make_set(10, 42, 1))  # ZERO
+        for _ in range(10):
+            self.tick()
+        if self.get(10, 8) != 2:
+            raise RuntimeError("the simulated WAM did not become ACTIVE")
+
+    def tick(self) -> None:
+        r = self.d.request(self.get_p, KEYS, timeout=1.0)
+        c = np.array([codec.decode_position(r[k].data) for k in KEYS], dtype=float)
+        v = np.zeros(7) if self.prev is None else c - self.prev
+        self.prev = c
+        cmd = np.clip(1.0 * (HOME - c) - 10.0 * v, -1500, 1500)
+        t = [math.floor(x) for x in cmd]
+        self.d.send(codec.make_packed_torques(Group.LOWER_WAM, t[:4]))
+        self.d.send(codec.make_packed_torques(Group.UPPER_WAM, t[4:]))
+
+    def close(self) -> None:
+        self.d.close()
+        try:
+            self.bus.shutdown()
+        except Exception:
+            pass
+
+
+def lockstep_in_process(ticks: int, repeats: int) -> dict:
+    from sim_bus.server import SimServer
+
+    factors = []
+    for r in range(repeats):
+        spec = f"virtual:bench-sim-{os.getpid()}-{r}"
+        with SimServer(spec, lockstep=True, seed=r, hand=True) as server:
+            host = RawHost(spec)
+            try:
+                host.bring_up()
+                t_sim0 = server.sim_time
+                t0 = time.perf_counter()
+                for _ in range(ticks):
+                    host.tick()
+                wall = time.perf_counter() - t0
+                factors.append((server.sim_time - t_sim0) / wall)
+            finally:
+                host.close()
+    return {"median": float(np.median(factors)), "runs": [round(f, 2) for f in factors]}
+
+
+def _spawn(*args: str) -> tuple[subprocess.Popen, dict]:
+    cmd = [sys.executable, "-m", "wamctl", "sim", "serve", "--port", "0", "--json", *args]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    line = proc.stdout.readline()
+    if not line:
+        proc.kill()
+        raise RuntimeError("wamctl sim serve did not start")
+    return proc, json.loads(line)
+
+
+def _cpu_seconds(pid: int) -> float:
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def lockstep_two_processes(ticks: int) -> float:
+    proc, info = _spawn("--lockstep")
+    try:
+        host = RawHost(info["url"])
+        try:
+            host.bring_up()
+            t0 = time.perf_counter()
+            for _ in range(ticks):
+                host.tick()
+            wall = time.perf_counter() - t0
+        finally:
+            host.close()
+        return ticks * 0.002 / wall
+    finally:
+        proc.terminate()
+        proc.wait(5)
+
+
+def realtime_cpu(seconds: float) -> dict:
+    proc, info = _spawn()
+    try:
+        time.sleep(1.0)  # let imports and the first steps settle
+        c0, t0 = _cpu_seconds(proc.pid), time.perf_counter()
+        time.sleep(seconds)
+        idle = (_cpu_seconds(proc.pid) - c0) / (time.perf_counter() - t0)
+        host = RawHost(info["url"])
+        try:
+            host.bring_up()
+            period = 0.002
+            n = int(seconds / period)
+            late = 0
+            c0, t0 = _cpu_seconds(proc.pid), time.perf_counter()
+            deadline = time.perf_counter()
+            for _ in range(n):
+                host.tick()
+                deadline += period
+                wait = deadline - time.perf_counter()
+                if wait > 0:
+                    time.sleep(wait)
+                else:
+                    late += 1
+            serving = (_cpu_seconds(proc.pid) - c0) / (time.perf_counter() - t0)
+        finally:
+            host.close()
+        return {"idle": round(idle, 4), "serving_500hz": round(serving, 4), "late_ticks": late, "ticks": n}
+    finally:
+        proc.terminate()
+        proc.wait(5)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="short runs")
+    parser.add_argument("--ticks", type=int, default=None, help="lockstep ticks per run (default 2500, quick 500)")
+    parser.add_argument("--repeats", type=int, default=None, help="lockstep runs (default 3, quick 1)")
+    args = parser.parse_args(argv)
+    ticks = args.ticks or (500 if args.quick else 2500)
+    repeats = args.repeats or (1 if args.quick else 3)
+    seconds = 1.0 if args.quick else 3.0
+
+    inproc = lockstep_in_process(ticks, repeats)
+    two = lockstep_two_processes(ticks)
+    cpu = realtime_cpu(seconds)
+    f = inproc["median"]
+    out = {
+        "lockstep_realtime_factor": target(f, 10, higher_is_better=True, unit="sim s / wall s"),
+        "lockstep_realtime_factor_stretch": target(f, 20, higher_is_better=True, unit="sim s / wall s"),
+        "lockstep_runs": inproc["runs"],
+        "lockstep_two_process_factor": round(two, 2),
+        "realtime_cpu_share": cpu,
+        "conditions": conditions(
+            ticks=ticks, repeats=repeats, control_period=0.002, physics_dt=0.001, hand=True,
+            host="raw frames: GET P 0x404 + 7 replies + 2 packed torque frames per tick, Dispatcher",
+            realtime_window_s=seconds, quick=args.quick,
+        ),
+    }
+    print(json.dumps(out))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
