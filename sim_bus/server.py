@@ -241,6 +241,9 @@ class SimServer:
         self._nodes: dict[int, tuple[PuckFirmware, ...]] = {}
         self._members: list[tuple[PuckFirmware, ...]] = [()] * 32
         self._routes_dirty = True
+        self._aux_ids = frozenset(pid for pid in self.pucks if pid in HAND_IDS or pid == 8)
+        self._aux_groups: frozenset[int] = frozenset()
+        self._aux_stale = False
         self._controlled: tuple[PuckFirmware, ...] = ()
         self._braking: tuple[ArmPuck, ...] = ()
         self._arm_tau_sent: list[float] | None = None
@@ -376,6 +379,7 @@ class SimServer:
                 members[g].append(p)
         self._members = [tuple(m) for m in members]
         self._nodes = nodes
+        self._aux_groups = frozenset(g for g, m in enumerate(self._members) if any(p.id in self._aux_ids for p in m))
         self._routes_dirty = False
 
     def _build_control(self) -> None:
@@ -396,12 +400,26 @@ class SimServer:
 
     # ------------------------------------------------------------------ physics
 
+    def refresh(self) -> None:
+        """Copy the World's state into the pucks' plants now (after moving the world by hand)."""
+        with self.lock:
+            self._refresh_state()
+
     def _refresh_state(self) -> None:
+        self._refresh_arm()
+        self._refresh_aux()
+
+    def _refresh_arm(self) -> None:
         w = self.world
         ap = self.arm_plant
         ap.q = w.arm_motor_positions(out=self._buf7).tolist()
         ap.qd = w.arm_motor_velocities(out=self._buf7v).tolist()
         ap.version += 1
+
+    def _refresh_aux(self) -> None:
+        """Hand and F/T state: refreshed lazily, when a frame for those pucks arrives."""
+        self._aux_stale = False
+        w = self.world
         if self.has_hand:
             hp = self.hand_plant
             q = w.hand_motor_positions(out=self._buf4).tolist()
@@ -440,7 +458,8 @@ class SimServer:
                 self._push_torques()
                 w.step(n)
                 self._steps += n
-                self._refresh_state()
+                self._refresh_arm()
+                self._aux_stale = bool(self._aux_ids)
             else:
                 for _ in range(n):
                     t = self.sim_time
@@ -525,6 +544,9 @@ class SimServer:
                             p.overhear(src, dst, bytes(data))
             return
         targets = self._members[dst] if is_group else self._nodes.get(dst, ())
+        if self._aux_stale and (dst in self._aux_groups if is_group else dst in self._aux_ids):
+            with self.lock:
+                self._refresh_aux()
         n = len(data)
         out: list[Frame] = []
         silent = faults.silent

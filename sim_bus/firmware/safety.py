@@ -74,6 +74,8 @@ HEARTBEAT_TIMEOUT = 0.050
 AUTO_ACTIVATE_CYCLES = 5
 ESCALATION_TIME = 0.5
 ENDPOINT_DISTANCE = 0.35
+#: Upper bound of the distance of the elbow and end points from any of axes 1-4 [m].
+_REACH = 0.55 + 0.045 + 0.045 + ENDPOINT_DISTANCE + 0.05
 BUTTON_SHOW_S = 0.2
 
 SAFE, WARNING, FAULT = 0, 1, 2
@@ -377,13 +379,12 @@ class SafetyPuck(PuckFirmware):
 
     def _sample(self, t: float) -> None:
         u = self._unwrapped
-        m = [u[k] * _RAD_PER_COUNT for k in range(4)]
-        q = [sum(_M2JP4[r][c] * m[c] for c in range(4)) for r in range(4)]
-        pts = four_dof_points(q)
+        m0, m1, m2, m3 = u[0] * _RAD_PER_COUNT, u[1] * _RAD_PER_COUNT, u[2] * _RAD_PER_COUNT, u[3] * _RAD_PER_COUNT
+        q = [r[0] * m0 + r[1] * m1 + r[2] * m2 + r[3] * m3 for r in _M2JP4]
         prev, prev_t = self._prev_pts, self._prev_t
         if prev is not None and t <= prev_t:
             return  # no simulated time passed since the last sample: nothing to learn
-        self._prev_pts, self._prev_t = pts, t
+        self._prev_pts, self._prev_t = q, t
         mode = self.values["MODE"]
         if self._auto_armed and mode == SafetyMode.IDLE and self.values.get("ZERO", 0) == 1:
             self._auto_count += 1
@@ -395,14 +396,24 @@ class SafetyPuck(PuckFirmware):
         if prev is None:
             return
         dt = t - prev_t
-        speed = max(math.dist(pts[0], prev[0]), math.dist(pts[1], prev[1])) / dt
         if self.values.get("IFAULT", 0) > 0:
             self.values["IFAULT"] -= 1
             return
-        self.speed = speed
-        q412 = speed * 4096.0
         vl1 = self.values.get("VL1", 0)
         vl2 = self.values.get("VL2", 0)
+        # cheap upper bound first: no point of the 4-DOF arm is farther than _REACH from any
+        # of the first four axes, so |v| <= _REACH * sum|dq| / dt; compute the kinematics only
+        # when the bound could cross a threshold
+        bound = _REACH * (abs(q[0] - prev[0]) + abs(q[1] - prev[1]) + abs(q[2] - prev[2]) + abs(q[3] - prev[3])) / dt
+        limit = min(x for x in (vl1, vl2, 1 << 30) if x > 0) / 4096.0
+        if bound < limit and self._vfault_t is None:
+            self.speed = bound
+            self._vel_warn = False
+            return
+        a, b = four_dof_points(q), four_dof_points(prev)
+        speed = max(math.dist(a[0], b[0]), math.dist(a[1], b[1])) / dt
+        self.speed = speed
+        q412 = speed * 4096.0
         self._vel_warn = vl1 > 0 and q412 > vl1
         over = vl2 > 0 and q412 > vl2
         if over and mode == SafetyMode.ACTIVE:

@@ -130,6 +130,7 @@ def control_run(args: argparse.Namespace, period: float, seconds: float, seed: i
                     # not policed, so that the bare and the control loop are compared alike
                     watchdog=Watchdog(max_missed=args.max_missed, max_late=10**6),
                     activate_timeout=10.0, stats_capacity=int((seconds + 12) / period),
+                    reply_fraction=args.reply_fraction,
                 )
                 res["error"] = None
             except WamError as exc:
@@ -191,6 +192,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--no-sched-fifo", action="store_true", help="do not ask for SCHED_FIFO")
     p.add_argument("--cpu", type=int, default=None, help="pin the control thread to this CPU")
     p.add_argument("--spin-us", type=float, default=350.0, help="spin margin before each deadline (µs)")
+    p.add_argument("--reply-fraction", type=float, default=0.75,
+                   help="replies must arrive within this fraction of the period (default 0.75)")
     p.add_argument("--max-missed", type=int, default=5,
                    help="watchdog: missed-reply ticks in a row that stop the run (default 5)")
     args = p.parse_args(argv)
@@ -244,6 +247,7 @@ def main(argv: list[str] | None = None) -> int:
         "gc_frozen": bool(clock.get("gc_frozen", False)),
         "spin_us": args.spin_us,
         "watchdog_max_missed": args.max_missed,
+        "reply_fraction": args.reply_fraction,
         "loadavg": load,
         "wall_s": time.time() - t0,
     }

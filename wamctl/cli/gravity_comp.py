@@ -34,18 +34,21 @@ def register(subparsers) -> None:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--seconds", type=float, default=10.0, metavar="N",
-                   help="powered seconds to run, counted from activation (0: until Ctrl-C; default 10)")
+                   help="powered seconds, counted from activation (0: until Ctrl-C; default 10)")
     p.add_argument("--rate", type=float, default=500.0, metavar="HZ",
                    help="control rate (default 500; libbarrett allows up to 1000)")
-    p.add_argument("--payload-mass", type=float, default=0.0, metavar="KG", help="payload at the tool")
+    p.add_argument("--payload-mass", type=float, default=0.0, metavar="KG",
+                   help="payload at the tool")
     p.add_argument("--payload-com", type=float, nargs=3, default=None, metavar=("X", "Y", "Z"),
                    help="payload centre of mass in the tool frame [m]")
     p.add_argument("--activate-timeout", type=float, default=30.0, metavar="S",
                    help="give up if the arm is not activated within S control seconds (default 30)")
-    p.add_argument("--sched-fifo", action="store_true", help="ask for SCHED_FIFO (priority 50) for the loop")
-    p.add_argument("--cpu", type=int, default=None, metavar="N", help="pin the control thread to CPU N")
+    p.add_argument("--sched-fifo", action="store_true",
+                   help="ask for SCHED_FIFO (priority 50) for the loop")
+    p.add_argument("--cpu", type=int, default=None, metavar="N",
+                   help="pin the control thread to CPU N")
     p.add_argument("--spin-us", type=float, default=350.0, metavar="US",
-                   help="real time: spin this long before each deadline (default 350; 0 = sleep only)")
+                   help="real time: spin before each deadline (default 350; 0 = sleep only)")
     p.add_argument("--max-missed", type=int, default=5, metavar="N",
                    help="watchdog: missed-reply ticks in a row that stop the arm (default 5)")
     p.add_argument("--max-late", type=int, default=25, metavar="N",
@@ -83,7 +86,8 @@ def run(args: argparse.Namespace) -> int:
         if lockstep:
             clock = LockstepClock()
         else:
-            clock = RealTimeClock(spin=args.spin_us * 1e-6, sched_fifo=args.sched_fifo, cpu=args.cpu)
+            clock = RealTimeClock(spin=args.spin_us * 1e-6, sched_fifo=args.sched_fifo,
+                                  cpu=args.cpu)
         t0 = time.perf_counter()
         result = run_gravity_compensation(
             wam, seconds=args.seconds or None, clock=clock, dynamics=dyn, period=period,
@@ -124,12 +128,15 @@ def run(args: argparse.Namespace) -> int:
     if lockstep and payload["loop_wall_s"]:
         payload["sim_seconds_per_wall_second"] = result["ticks"] * period / payload["loop_wall_s"]
     lat = payload["lateness_us"] or {}
+    fifo = ("granted" if payload["sched_fifo"]
+            else "not granted" if payload["sched_fifo_requested"] else "not requested")
     text = (
         f"gravity compensation on {robot.kind} ({payload['mode']}, {args.rate:.0f} Hz): "
-        f"{payload['active_seconds']:.2f} s powered, tool drift {payload['tool_drift_m'] * 1e3:.2f} mm\n"
-        f"ticks {payload['ticks']}, late {payload['late_ticks']}, missed replies {payload['missed_replies']}, "
-        f"lateness p50 {lat.get('p50', 0):.1f} µs p99 {lat.get('p99', 0):.1f} µs, "
-        f"SCHED_FIFO {'granted' if payload['sched_fifo'] else 'not granted' if payload['sched_fifo_requested'] else 'not requested'}"
+        f"{payload['active_seconds']:.2f} s powered, "
+        f"tool drift {payload['tool_drift_m'] * 1e3:.2f} mm\n"
+        f"ticks {payload['ticks']}, late {payload['late_ticks']}, "
+        f"missed replies {payload['missed_replies']}, "
+        f"lateness p50 {lat.get('p50', 0):.1f} µs p99 {lat.get('p99', 0):.1f} µs, SCHED_FIFO {fifo}"
     )
     emit(args, payload, text)
     return 0

@@ -58,6 +58,7 @@ def run_gravity_compensation(
     activate_timeout: float | None = 30.0,
     puck_limit: float | None = TL1_DEFAULT,
     stats_capacity: int = 65536,
+    reply_fraction: float = 0.75,
     on_tick: Any = None,
 ) -> dict[str, Any]:
     """Float the arm in gravity compensation for ``seconds`` of powered (ACTIVE) time.
@@ -91,6 +92,8 @@ def run_gravity_compensation(
         Puck-unit ceiling for :class:`TorqueLimits` (default TL1).
     stats_capacity : int
         Tick statistics ring size.
+    reply_fraction : float
+        Real time: replies must arrive within this fraction of the period (see LoopRunner).
     on_tick : callable, optional
         ``on_tick(state)`` after every tick.
 
@@ -108,7 +111,8 @@ def run_gravity_compensation(
         up to the fault).
     """
     if seconds is not None and not seconds > 0:
-        raise ConfigurationError(f"seconds must be positive (or None: until Ctrl-C), got {seconds!r}")
+        raise ConfigurationError(
+            f"seconds must be positive (or None: until Ctrl-C), got {seconds!r}")
     if dynamics is None:
         from wamctl.dynamics import WamDynamics
 
@@ -133,6 +137,7 @@ def run_gravity_compensation(
         wam, [GravityCompensation(dynamics), drift, limits], clock, period=period,
         watchdog=watchdog, estimator=estimator, require_active=False,
         activate_timeout=activate_timeout, stats_capacity=stats_capacity, on_tick=_tick,
+        reply_fraction=reply_fraction,
     )
     holder["runner"] = runner
     interrupted = False

@@ -75,7 +75,8 @@ def _vec(value: Any, n: int, name: str) -> np.ndarray:
 class _DynBlock:
     def __init__(self, dynamics: Any, n: int | None) -> None:
         self.dynamics = dynamics
-        self.data = dynamics.new_data() if dynamics is not None and hasattr(dynamics, "new_data") else None
+        has_data = dynamics is not None and hasattr(dynamics, "new_data")
+        self.data = dynamics.new_data() if has_data else None
         nq = getattr(dynamics, "nq", None) if dynamics is not None else None
         self.n = int(n if n is not None else (nq if nq is not None else 7))
         self.out = np.zeros(self.n)
@@ -149,7 +150,9 @@ class JointHold(_DynBlock):
         limit: Any = CONTROL_SIGNAL_LIMIT_WAM7W,
         n: int | None = None,
     ) -> None:
-        super().__init__(dynamics, n if n is not None else (None if q_goal is None else len(q_goal)))
+        if n is None and q_goal is not None:
+            n = len(q_goal)
+        super().__init__(dynamics, n)
         n = self.n
         self.kp = _vec(kp, n, "kp")
         self.ki = _vec(ki, n, "ki")
@@ -232,7 +235,8 @@ class JointTrajectory(JointHold):
         t = np.asarray(times, dtype=float)
         p = np.asarray(positions, dtype=float)
         if t.ndim != 1 or p.ndim != 2 or p.shape[0] != t.shape[0] or t.shape[0] < 2:
-            raise ConfigurationError(f"need times (m,) and positions (m, n), m >= 2; got {t.shape}, {p.shape}")
+            raise ConfigurationError(
+                f"need times (m,) and positions (m, n), m >= 2; got {t.shape}, {p.shape}")
         if not np.all(np.diff(t) > 0):
             raise ConfigurationError("trajectory times must be strictly increasing")
         if not (np.isfinite(t).all() and np.isfinite(p).all()):
@@ -371,14 +375,17 @@ class TaskSpaceAttractor(_DynBlock):
         if orientation is not None and wrist_angle is not None:
             raise ConfigurationError("give orientation or wrist_angle, not both")
         self.goal_position = np.array(position, dtype=float).reshape(3)
-        self.goal_orientation = None if orientation is None else np.array(orientation, dtype=float).reshape(3, 3)
+        self.goal_orientation = (
+            None if orientation is None else np.array(orientation, dtype=float).reshape(3, 3))
         self.wrist_angle = None if wrist_angle is None else float(wrist_angle)
         self.frame = frame
         self.gain = float(gain)
         self.max_speed = float(max_speed)
         self.max_angular_speed = float(max_angular_speed)
         n = self.n
-        rows = 3 + (3 if self.goal_orientation is not None else 0) + (1 if self.wrist_angle is not None else 0)
+        has_rot = self.goal_orientation is not None
+        has_wrist = self.wrist_angle is not None
+        rows = 3 + (3 if has_rot else 0) + (1 if has_wrist else 0)
         self.m = rows
         self.D = np.empty(rows)
         self.D[:3] = damping
@@ -400,7 +407,7 @@ class TaskSpaceAttractor(_DynBlock):
         self._err = np.zeros(rows)
         self._I = np.eye(n)
         self.position_error = np.inf
-        self.orientation_error = np.inf if (self.goal_orientation is not None or self.wrist_angle is not None) else 0.0
+        self.orientation_error = np.inf if (has_rot or has_wrist) else 0.0
 
     def goal_in_world(self) -> tuple[np.ndarray, np.ndarray | None]:
         """Goal position (3,) and orientation (3, 3) or None, in the world frame."""

@@ -1,4 +1,4 @@
-"""Clocks for the control loop: real time (absolute deadlines) and lockstep (driven by the simulator).
+"""Clocks for the control loop: real time (absolute deadlines) and lockstep (simulator-driven).
 
 A clock decides *when* a tick starts. The :class:`~wamctl.control.loop.LoopRunner` calls, in
 its own thread::

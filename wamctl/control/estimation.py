@@ -202,7 +202,8 @@ def design_velocity_filter(
                 break
             last = gain
         else:
-            raise ConfigurationError(f"Kalman gain of joint {j} did not converge in {max_iter} steps")
+            raise ConfigurationError(
+                f"Kalman gain of joint {j} did not converge in {max_iter} steps")
         K[j] = gain
         P[j] = kf.P
         iters[j] = it

@@ -448,7 +448,9 @@ class ManualRunner:
 
     Parameters
     ----------
-    robot, blocks, period, watchdog, estimator, stats_capacity, on_stop, require_active, fault_reason, activate_timeout
+    robot, blocks, period, watchdog, estimator, stats_capacity, on_stop, require_active
+        As for :class:`LoopRunner`.
+    fault_reason, activate_timeout
         As for :class:`LoopRunner`.
     reply_timeout : float
         Timeout handed to ``robot.update`` (wall s).
@@ -507,7 +509,8 @@ class ManualRunner:
     def step(self, n: int = 1) -> ControlState:
         """Run ``n`` ticks; on error the arm is stopped safely and the error raised."""
         if self._dead is not None:
-            raise ConfigurationError(f"the runner stopped after {type(self._dead).__name__}; build a new one")
+            raise ConfigurationError(
+                f"the runner stopped after {type(self._dead).__name__}; build a new one")
         eng = self._engine
         for _ in range(n):
             deadline, wake, skipped = self.clock.wait()

@@ -13,8 +13,10 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["SAFETY_ACTIVE", "SAFETY_ESTOP", "SAFETY_IDLE", "Block", "ControlState", "JointReadingLike",
-           "RobotIO"]
+__all__ = [
+    "SAFETY_ACTIVE", "SAFETY_ESTOP", "SAFETY_IDLE", "Block", "ControlState", "JointReadingLike",
+    "RobotIO",
+]
 
 #: Safety puck MODE values (barrett_protocol §4.5).
 SAFETY_ESTOP = 0
@@ -109,5 +111,6 @@ class ControlState:
         self.armed_t = 0.0
 
     def __repr__(self) -> str:
-        return (f"ControlState(tick={self.tick}, t={self.t:.4f}, q={np.array2string(self.q, precision=3)}, "
+        q = np.array2string(self.q, precision=3)
+        return (f"ControlState(tick={self.tick}, t={self.t:.4f}, q={q}, "
                 f"n_missing={self.n_missing}, safety_mode={self.safety_mode})")
