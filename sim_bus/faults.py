@@ -13,8 +13,8 @@ tests toggle its attributes while the server runs:
                            frame on the bus (random id 0..0x7FF, DLC 0..8, random bytes)
 ``inject_garbage(n)``      put ``n`` random frames on the bus now
 ``error_frame(kind)``      put a SocketCAN error frame on the bus now
-                           (``"bus_off"``, ``"error_passive"``, ``"restarted"``, ``"error_warning"``,
-                           ``"error_active"``, or a :class:`wamctl.bus.BusEventKind`)
+                           (``"bus_off"``, ``"error_passive"``, ``"restarted"``,
+                           ``"error_warning"``, ``"error_active"``, or a ``BusEventKind``)
 ``slip(factor, body)``     scenes: scale the friction of an object's geoms by ``factor``
                            (< 1 makes a grasped object slip); ``slip(1.0)`` restores it
 =========================  ====================================================================
@@ -30,7 +30,8 @@ import heapq
 import itertools
 import threading
 import time
-from typing import TYPE_CHECKING, Callable
+from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import can
 import numpy as np
@@ -97,7 +98,7 @@ class FaultInjector:
 
     @property
     def active(self) -> bool:
-        """Whether any per-frame fault is on (the server's fast path skips the injector otherwise)."""
+        """Whether any per-frame fault is on."""
         return bool(self.drop_rate or self.latency or self.jitter or self.garbage_rate)
 
     def clear(self) -> None:
@@ -153,7 +154,9 @@ class FaultInjector:
             try:
                 kind = _KINDS[kind]
             except KeyError:
-                raise ValueError(f"unknown error frame kind {kind!r}; use one of {sorted(_KINDS)}") from None
+                raise ValueError(
+                    f"unknown error frame kind {kind!r}; use one of {sorted(_KINDS)}"
+                ) from None
         self._require()._raw_send(make_error_frame(kind, timestamp=time.time()))
 
     def slip(self, factor: float, body: str | None = None) -> list[str]:
@@ -178,10 +181,15 @@ class FaultInjector:
 
             names = []
             for g in range(model.ngeom):
-                bname = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, int(model.geom_bodyid[g])) or ""
+                bname = (
+                    mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, int(model.geom_bodyid[g]))
+                    or ""
+                )
                 if body is not None and bname != body:
                     continue
-                if body is None and (bname.startswith(("wam", "bhand", "world")) or model.geom_bodyid[g] == 0):
+                if body is None and (
+                    bname.startswith(("wam", "bhand", "world")) or model.geom_bodyid[g] == 0
+                ):
                     continue
                 if g not in self._slip_saved:
                     self._slip_saved[g] = model.geom_friction[g].copy()
@@ -245,7 +253,9 @@ class DelayedSender:
         while True:
             with self._cv:
                 while not self._stop and (not self._heap or self._heap[0][0] > time.monotonic()):
-                    timeout = None if not self._heap else max(0.0, self._heap[0][0] - time.monotonic())
+                    timeout = (
+                        None if not self._heap else max(0.0, self._heap[0][0] - time.monotonic())
+                    )
                     self._cv.wait(timeout)
                 if self._stop:
                     return

@@ -42,17 +42,10 @@ import math
 import threading
 import time
 from collections import Counter
-from collections.abc import Iterable
 from typing import Any
 
 import can
 import numpy as np
-
-from wamctl.bus import open_bus
-from wamctl.errors import ProtocolError
-from wamctl.puck import codec
-from wamctl.puck.ids import ARM_IDS, HAND_IDS, SAFETY_ID, Group
-from wamctl.puck.properties import MotorMode, SafetyMode, Status
 
 from sim_bus.faults import DelayedSender, FaultInjector
 from sim_bus.firmware.base import Frame, PuckFirmware
@@ -60,6 +53,11 @@ from sim_bus.firmware.ft import ForceTorquePuck
 from sim_bus.firmware.hand import HandPuck
 from sim_bus.firmware.motor import ArmPuck, Plant
 from sim_bus.firmware.safety import Pendant, SafetyPuck
+from wamctl.bus import open_bus
+from wamctl.errors import ProtocolError
+from wamctl.puck import codec
+from wamctl.puck.ids import ARM_IDS, HAND_IDS, SAFETY_ID, Group
+from wamctl.puck.properties import MotorMode, SafetyMode, Status
 
 __all__ = ["DEFAULT_WAKE_DELAY", "RemoteBridge", "SimServer", "check_period"]
 
@@ -224,8 +222,12 @@ class SimServer:
         if hand:
             self.hand_pucks = tuple(
                 HandPuck(
-                    i, plant=self.hand_plant, secondary=self.secondary_plant, strain=self.strain,
-                    server=self, physics_dt=physics_dt,
+                    i,
+                    plant=self.hand_plant,
+                    secondary=self.secondary_plant,
+                    strain=self.strain,
+                    server=self,
+                    physics_dt=physics_dt,
                 )
                 for i in HAND_IDS
             )
@@ -255,7 +257,7 @@ class SimServer:
 
     @property
     def sim_time(self) -> float:
-        """Simulated time [s] (physics steps × physics_dt)."""
+        """Simulated time [s] (physics steps x physics_dt)."""
         return self._steps * self.physics_dt
 
     @property
@@ -280,7 +282,9 @@ class SimServer:
         rx = threading.Thread(target=self._rx_loop, name="sim-rx", daemon=True)
         self._threads = [rx]
         if not self.lockstep:
-            self._threads.append(threading.Thread(target=self._physics_loop, name="sim-physics", daemon=True))
+            self._threads.append(
+                threading.Thread(target=self._physics_loop, name="sim-physics", daemon=True)
+            )
         self._started = True
         for t in self._threads:
             t.start()
@@ -379,7 +383,9 @@ class SimServer:
                 members[g].append(p)
         self._members = [tuple(m) for m in members]
         self._nodes = nodes
-        self._aux_groups = frozenset(g for g, m in enumerate(self._members) if any(p.id in self._aux_ids for p in m))
+        self._aux_groups = frozenset(
+            g for g, m in enumerate(self._members) if any(p.id in self._aux_ids for p in m)
+        )
         self._routes_dirty = False
 
     def _build_control(self) -> None:
@@ -427,7 +433,7 @@ class SimServer:
             prev = self._hand_prev
             if prev is not None and t > self._hand_prev_t:
                 inv = 1.0 / (t - self._hand_prev_t)
-                hp.qd = [(a - b) * inv for a, b in zip(q, prev)]
+                hp.qd = [(a - b) * inv for a, b in zip(q, prev, strict=True)]
             self._hand_prev, self._hand_prev_t = q, t
             hp.q = q
             hp.version += 1
@@ -608,9 +614,17 @@ class SimServer:
                     p.overhear(src, g, data)
         return kept
 
-    def _send_frames(self, frames: Iterable[Frame]) -> None:
+    def _send_frames(self, frames: list[Frame]) -> None:
         faults = self.faults
         delayed = faults.latency or faults.jitter
+        if self._fast_virtual and not delayed:
+            try:
+                self._virtual_send_batch(frames)
+            except Exception as exc:
+                if not self._stop.is_set():
+                    self.stats["send_errors"] += 1
+                    log.warning("sim: send failed: %s", exc)
+            return
         for aid, data in frames:
             msg = can.Message(arbitration_id=aid, data=data, is_extended_id=False, check=False)
             if delayed:
@@ -654,12 +668,58 @@ class SimServer:
                 continue
             q.put(
                 can.Message(
-                    timestamp=ts, arbitration_id=aid, is_extended_id=False, data=data,
-                    channel=chan, is_rx=True, check=False,
+                    timestamp=ts,
+                    arbitration_id=aid,
+                    is_extended_id=False,
+                    data=data,
+                    channel=chan,
+                    is_rx=True,
+                    check=False,
                 ),
                 block=True,
                 timeout=0.1,
             )
+
+    def _virtual_send_batch(self, frames: list[Frame]) -> None:
+        """Deliver a batch of puck frames to every other bus on a virtual channel at once.
+
+        One lock round and one wake-up per receiver instead of one per frame (the seven
+        position replies of a tick arrive together, as they would on a real bus within
+        ~0.5 ms). Unbounded receive queues only (python-can's default); otherwise per frame.
+        """
+        bus = self._bus
+        if bus is None:
+            return
+        if not bus._open:
+            raise can.CanOperationError("Cannot operate on a closed bus")
+        ts = time.time()
+        own = bus.queue
+        chan = bus.channel_id
+        Message = can.Message
+        for q in bus.channel:
+            if q is own:
+                continue
+            msgs = [
+                Message(
+                    timestamp=ts,
+                    arbitration_id=aid,
+                    is_extended_id=False,
+                    data=data,
+                    channel=chan,
+                    is_rx=True,
+                    check=False,
+                )
+                for aid, data in frames
+            ]
+            if q.maxsize > 0:
+                for m in msgs:
+                    q.put(m, block=True, timeout=0.1)
+                continue
+            with q.mutex:
+                q.queue.extend(msgs)
+                q.unfinished_tasks += len(msgs)
+                q.not_empty.notify()
+        self.stats["frames_out"] += len(frames)
 
     def _unstick(self, pid: int) -> None:
         p = self.pucks.get(pid)
@@ -674,7 +734,10 @@ class SimServer:
 
     def arm_modes(self) -> list[int]:
         """MODE of each arm puck (IDLE for an unpowered puck)."""
-        return [p.values.get("MODE", MotorMode.IDLE) if p.powered else MotorMode.IDLE for p in self.arm_pucks]
+        return [
+            p.values.get("MODE", MotorMode.IDLE) if p.powered else MotorMode.IDLE
+            for p in self.arm_pucks
+        ]
 
 
 def _is_plain_virtual(bus: can.BusABC) -> bool:
@@ -715,7 +778,9 @@ class RemoteBridge:
         self._server = RemoteServer(host, port, interface="virtual", channel=channel)
         self.host = host
         self.port = int(self._server.server_address[1])
-        self._thread = threading.Thread(target=self._server.serve_forever, name="sim-remote", daemon=True)
+        self._thread = threading.Thread(
+            target=self._server.serve_forever, name="sim-remote", daemon=True
+        )
 
     @property
     def url(self) -> str:

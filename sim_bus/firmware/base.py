@@ -22,7 +22,8 @@ from __future__ import annotations
 
 import time
 from collections import Counter
-from typing import TYPE_CHECKING, Callable
+from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 from wamctl.puck import codec
 from wamctl.puck.ids import GROUP_FLAG, Group
@@ -236,7 +237,9 @@ class PuckFirmware:
 
     def reply(self, prop: Property, value: int) -> Frame:
         """A standard reply frame on group 6 for ``prop`` = ``value``."""
-        return self._reply_base | self.REPLY_GROUP, codec.encode_reply(prop.id, value, width=prop.width)
+        return self._reply_base | self.REPLY_GROUP, codec.encode_reply(
+            prop.id, value, width=prop.width
+        )
 
     def read(self, name: str) -> int:
         """Current value of property ``name`` (through its read callback if any)."""

@@ -1,9 +1,9 @@
 """Force/torque sensor puck (node 8) on the wrist, from the World's MuJoCo sensors (spec §2.7).
 
 * Boots in STAT RESET like the other pucks (wake it with SET STAT := 2); ROLE FORCE (0x0006).
-* GET FT (54) sends two frames: force on group 10 (N × 256) and torque on group 11
-  (N·m × 4096), three little-endian int16 each, after subtracting the tare.
-* GET A (64) sends the accelerometer frame on group 12 (m/s² × 1024; the unit on a real
+* GET FT (54) sends two frames: force on group 10 (N x 256) and torque on group 11
+  (N·m x 4096), three little-endian int16 each, after subtracting the tare.
+* GET A (64) sends the accelerometer frame on group 12 (m/s² x 1024; the unit on a real
   sensor is UNCONFIRMED).
 * SET FT := 0 tares: the current wrench becomes the zero.
 * FX..TZ and AX..AZ read back the same scaled values as 16-bit properties.
@@ -13,11 +13,10 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+from sim_bus.firmware.base import Frame, PuckFirmware
 from wamctl.puck import codec
 from wamctl.puck.ids import Group
 from wamctl.puck.properties import Role, Status
-
-from sim_bus.firmware.base import Frame, PuckFirmware
 
 if TYPE_CHECKING:  # pragma: no cover
     from sim_bus.server import SimServer
@@ -47,7 +46,16 @@ class ForceTorquePuck(PuckFirmware):
             8,
             role=Role.FORCE,
             version=FT_VERSION,
-            defaults={"MODE": 0, "GRPA": 0, "GRPB": 0, "GRPC": 0, "TEMP": 30, "T1": 30, "T2": 30, "T3": 30},
+            defaults={
+                "MODE": 0,
+                "GRPA": 0,
+                "GRPB": 0,
+                "GRPC": 0,
+                "TEMP": 30,
+                "T1": 30,
+                "T2": 30,
+                "T3": 30,
+            },
             status=Status.RESET,
             server=server,
         )
@@ -72,7 +80,7 @@ class ForceTorquePuck(PuckFirmware):
 
     def tared(self) -> list[float]:
         """The wrench the sensor reports (after the tare)."""
-        return [w - b for w, b in zip(self.wrench, self.bias)]
+        return [w - b for w, b in zip(self.wrench, self.bias, strict=True)]
 
     def on_get(self, prop_id: int) -> list[Frame]:
         if self.values["STAT"] == Status.READY:

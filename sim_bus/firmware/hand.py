@@ -33,10 +33,9 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+from sim_bus.firmware.motor import MotorPuck, Plant
 from wamctl.models import config as C
 from wamctl.puck.properties import MotorMode, Role, RoleOption, Status
-
-from sim_bus.firmware.motor import MotorPuck, Plant
 
 if TYPE_CHECKING:  # pragma: no cover
     from sim_bus.server import SimServer
@@ -66,7 +65,7 @@ _GOAL_TOL = 50
 
 def strain_counts(tau_distal: float) -> int:
     """SG counts for a distal-joint torque [N·m] (12-bit, ≈2000 unloaded)."""
-    v = int(round(SG_ZERO + SG_PER_NM * tau_distal))
+    v = round(SG_ZERO + SG_PER_NM * tau_distal)
     return 0 if v < 0 else (4095 if v > 4095 else v)
 
 
@@ -162,7 +161,9 @@ class HandPuck(MotorPuck):
             server=server,
             physics_dt=physics_dt,
         )
-        self.write_callbacks.update(CMD=self._write_cmd, M=self._write_m, HSG=self._write_hsg, SG=self._write_readonly)
+        self.write_callbacks.update(
+            CMD=self._write_cmd, M=self._write_m, HSG=self._write_hsg, SG=self._write_readonly
+        )
         self.read_callbacks.update(SG=self._read_sg)
 
     # ------------------------------------------------------------------ sensors
@@ -170,7 +171,7 @@ class HandPuck(MotorPuck):
     def secondary_count(self) -> int | None:
         if self.secondary is None:
             return None
-        return int(round(self.secondary.q[self.axis] * self._cpr)) + self.secondary_offset
+        return round(self.secondary.q[self.axis] * self._cpr) + self.secondary_offset
 
     def _read_sg(self) -> int:
         if not self.finger:
@@ -231,7 +232,9 @@ class HandPuck(MotorPuck):
             goal_raw = float(goal - self.offset)
             self._closing = goal_raw >= here_raw
             if speed is None:
-                speed = self.values.get("MCV" if self._closing else "MOV", 0) or self.values.get("MV", 0)
+                speed = self.values.get("MCV" if self._closing else "MOV", 0) or self.values.get(
+                    "MV", 0
+                )
             accel = self.values.get("ACCEL", 0) * 1e6
             self.loop.move_to(goal_raw, speed * 1000.0, accel, here_raw)
         self._refresh_control()
@@ -259,9 +262,9 @@ class HandPuck(MotorPuck):
         self._move = None
         if kind == "hi":
             # the open stop is the hand's zero: define both encoders there
-            self.offset = -int(round(self.raw_counts()))
+            self.offset = -round(self.raw_counts())
             if self.secondary is not None:
-                self.secondary_offset = -int(round(self.secondary.q[self.axis] * self._cpr))
+                self.secondary_offset = -round(self.secondary.q[self.axis] * self._cpr)
         if self.values.get("HOLD", 0):
             self.values["MODE"] = MotorMode.PID
             self.loop.hold(self.raw_counts())

@@ -24,17 +24,25 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING
 
+from sim_bus.firmware.base import Frame, PuckFirmware
 from wamctl.models import config as C
 from wamctl.puck import codec
 from wamctl.puck.ids import Group
 from wamctl.puck.properties import MotorMode, Role, RoleOption, Status
 
-from sim_bus.firmware.base import Frame, PuckFirmware
-
 if TYPE_CHECKING:  # pragma: no cover
     from sim_bus.server import SimServer
 
-__all__ = ["ARM_ROLE", "BRAKE_DAMPING", "MOTOR_VERSION", "ArmPuck", "MotorLoop", "MotorPuck", "Plant", "arm_defaults"]
+__all__ = [
+    "ARM_ROLE",
+    "BRAKE_DAMPING",
+    "MOTOR_VERSION",
+    "ArmPuck",
+    "MotorLoop",
+    "MotorPuck",
+    "Plant",
+    "arm_defaults",
+]
 
 #: VERS of the emulated main motor firmware (the modern table, ≥ 175).
 MOTOR_VERSION = 200
@@ -298,7 +306,7 @@ class MotorPuck(PuckFirmware):
         """The 32-bit position count (what P holds)."""
         if self._stuck_count is not None:
             return self._stuck_count
-        c = int(round(self.plant.q[self.axis] * self._cpr)) + self.offset
+        c = round(self.plant.q[self.axis] * self._cpr) + self.offset
         if self.server is not None and self.id in self.server.faults.stuck:
             self._stuck_count = c
         return c
@@ -336,7 +344,7 @@ class MotorPuck(PuckFirmware):
             self.loop.hold(float(value) - self.offset)
             return
         # IDLE (and TORQUE): define the current position as ``value``
-        self.offset = value - int(round(self.raw_counts()))
+        self.offset = value - round(self.raw_counts())
         self._stuck_count = None
 
     def _read_mech(self) -> int:
@@ -375,7 +383,9 @@ class MotorPuck(PuckFirmware):
         elif mode is MotorMode.VELOCITY:
             self.loop.velocity(self.values.get("V", 0) * 1000.0, here)
         elif mode is MotorMode.TRAPEZOIDAL:
-            self._start_trapezoid(float(self.values.get("E", 0)) - self.offset, self.values.get("MV", 0))
+            self._start_trapezoid(
+                float(self.values.get("E", 0)) - self.offset, self.values.get("MV", 0)
+            )
         self._refresh_control()
 
     def _start_trapezoid(self, goal_raw: float, mv: int) -> None:
@@ -453,7 +463,14 @@ class MotorPuck(PuckFirmware):
 class ArmPuck(MotorPuck):
     """A WAM motor puck (ids 1-7) on the arm plant, with p3util factory values."""
 
-    def __init__(self, node_id: int, *, plant: Plant, server: SimServer | None = None, physics_dt: float = 0.001):
+    def __init__(
+        self,
+        node_id: int,
+        *,
+        plant: Plant,
+        server: SimServer | None = None,
+        physics_dt: float = 0.001,
+    ):
         super().__init__(
             node_id,
             axis=node_id - 1,

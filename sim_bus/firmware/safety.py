@@ -51,11 +51,10 @@ import math
 import time
 from typing import TYPE_CHECKING
 
-from wamctl.models import config as C
-from wamctl.puck.ids import ARM_IDS, Group
-from wamctl.puck.properties import MotorMode, Role, SafetyMode, Status
-
 from sim_bus.firmware.base import PuckFirmware
+from wamctl.models import config as C
+from wamctl.puck.ids import Group
+from wamctl.puck.properties import MotorMode, Role, SafetyMode, Status
 
 if TYPE_CHECKING:  # pragma: no cover
     from sim_bus.server import SimServer
@@ -92,7 +91,9 @@ def _wrap22(d: int) -> int:
     return ((d + (1 << 21)) & 0x3FFFFF) - (1 << 21)
 
 
-def four_dof_points(q: list[float]) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+def four_dof_points(
+    q: list[float],
+) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
     """Elbow and forearm-end points [m] of the 4-DOF arm at joint angles ``q[:4]``.
 
     Returns
@@ -111,9 +112,7 @@ def four_dof_points(q: list[float]) -> tuple[tuple[float, float, float], tuple[f
         # local A rotation columns and translation
         m = (ct, -st * ca, st * sa, st, ct * ca, -ct * sa, 0.0, sa, ca)
         t = (a * ct, a * st, d)
-        p = [
-            p[k] + r[3 * k] * t[0] + r[3 * k + 1] * t[1] + r[3 * k + 2] * t[2] for k in range(3)
-        ]
+        p = [p[k] + r[3 * k] * t[0] + r[3 * k + 1] * t[1] + r[3 * k + 2] * t[2] for k in range(3)]
         r = [
             r[3 * k] * m[c] + r[3 * k + 1] * m[3 + c] + r[3 * k + 2] * m[6 + c]
             for k in range(3)
@@ -121,7 +120,11 @@ def four_dof_points(q: list[float]) -> tuple[tuple[float, float, float], tuple[f
         ]
         if i == 2:
             elbow = (p[0], p[1], p[2])
-    end = (p[0] + ENDPOINT_DISTANCE * r[2], p[1] + ENDPOINT_DISTANCE * r[5], p[2] + ENDPOINT_DISTANCE * r[8])
+    end = (
+        p[0] + ENDPOINT_DISTANCE * r[2],
+        p[1] + ENDPOINT_DISTANCE * r[5],
+        p[2] + ENDPOINT_DISTANCE * r[8],
+    )
     return elbow, end
 
 
@@ -175,7 +178,10 @@ class SafetyPuck(PuckFirmware):
             server=server,
         )
         self.write_callbacks.update(
-            MODE=self._write_mode, ZERO=self._write_zero, IFAULT=self._write_ifault, PEN=self._write_readonly
+            MODE=self._write_mode,
+            ZERO=self._write_zero,
+            IFAULT=self._write_ifault,
+            PEN=self._write_readonly,
         )
         self.read_callbacks.update(PEN=self.pen)
         self.overheard = 0
@@ -323,7 +329,13 @@ class SafetyPuck(PuckFirmware):
         tq = self.status_torque
         if tq != FAULT and (self._torque_warn[1] or self._torque_warn[2]):
             tq = WARNING
-        word = (1 << vel) | ((1 << tq) << 3) | ((1 << SAFE) << 6) | ((1 << self.status_hb) << 9) | ((1 << SAFE) << 12)
+        word = (
+            (1 << vel)
+            | ((1 << tq) << 3)
+            | ((1 << SAFE) << 6)
+            | ((1 << self.status_hb) << 9)
+            | ((1 << SAFE) << 12)
+        )
         if mode == SafetyMode.ESTOP:
             disp = "E"
         elif self.status_hb == FAULT:
@@ -379,7 +391,12 @@ class SafetyPuck(PuckFirmware):
 
     def _sample(self, t: float) -> None:
         u = self._unwrapped
-        m0, m1, m2, m3 = u[0] * _RAD_PER_COUNT, u[1] * _RAD_PER_COUNT, u[2] * _RAD_PER_COUNT, u[3] * _RAD_PER_COUNT
+        m0, m1, m2, m3 = (
+            u[0] * _RAD_PER_COUNT,
+            u[1] * _RAD_PER_COUNT,
+            u[2] * _RAD_PER_COUNT,
+            u[3] * _RAD_PER_COUNT,
+        )
         q = [r[0] * m0 + r[1] * m1 + r[2] * m2 + r[3] * m3 for r in _M2JP4]
         prev, prev_t = self._prev_pts, self._prev_t
         if prev is not None and t <= prev_t:
@@ -404,7 +421,16 @@ class SafetyPuck(PuckFirmware):
         # cheap upper bound first: no point of the 4-DOF arm is farther than _REACH from any
         # of the first four axes, so |v| <= _REACH * sum|dq| / dt; compute the kinematics only
         # when the bound could cross a threshold
-        bound = _REACH * (abs(q[0] - prev[0]) + abs(q[1] - prev[1]) + abs(q[2] - prev[2]) + abs(q[3] - prev[3])) / dt
+        bound = (
+            _REACH
+            * (
+                abs(q[0] - prev[0])
+                + abs(q[1] - prev[1])
+                + abs(q[2] - prev[2])
+                + abs(q[3] - prev[3])
+            )
+            / dt
+        )
         limit = min(x for x in (vl1, vl2, 1 << 30) if x > 0) / 4096.0
         if bound < limit and self._vfault_t is None:
             self.speed = bound
@@ -435,7 +461,9 @@ class SafetyPuck(PuckFirmware):
             and t - self._last_pos_t > HEARTBEAT_TIMEOUT
         ):
             self._hb_armed = False
-            self.fault("heartbeat", f"no position replies for {(t - self._last_pos_t) * 1e3:.0f} ms")
+            self.fault(
+                "heartbeat", f"no position replies for {(t - self._last_pos_t) * 1e3:.0f} ms"
+            )
 
 
 class Pendant:

@@ -105,29 +105,47 @@ class Host:
     def prop(self, node: int, name: str, table: PropertyTable | None = None):
         return (table or self.table_for(node))[name]
 
-    def get(self, node: int, name: str, *, table: PropertyTable | None = None, timeout: float = 0.5) -> int:
+    def get(
+        self, node: int, name: str, *, table: PropertyTable | None = None, timeout: float = 0.5
+    ) -> int:
         """GET property ``name`` of puck ``node``; the decoded value."""
         p = self.prop(node, name, table)
         r = self.dispatcher.request(
-            codec.make_get(node, p.id), [(node, Group.OTHER)], timeout=timeout,
+            codec.make_get(node, p.id),
+            [(node, Group.OTHER)],
+            timeout=timeout,
             match=lambda m: m.data[0] == (0x80 | p.id),
         )
         return codec.decode_reply(r[(node, Group.OTHER)].data, p.id)
 
     def get_raw(self, node: int, prop_id: int, *, timeout: float = 0.5) -> can.Message:
-        r = self.dispatcher.request(codec.make_get(node, prop_id), [(node, Group.OTHER)], timeout=timeout)
+        r = self.dispatcher.request(
+            codec.make_get(node, prop_id), [(node, Group.OTHER)], timeout=timeout
+        )
         return r[(node, Group.OTHER)]
 
-    def get_group(self, group: int, name: str, nodes: Sequence[int], *, timeout: float = 0.5) -> dict[int, int]:
+    def get_group(
+        self, group: int, name: str, nodes: Sequence[int], *, timeout: float = 0.5
+    ) -> dict[int, int]:
         p = MOTOR_TABLE[name]
         r = self.dispatcher.request(
-            codec.make_get(group, p.id, group=True), [(n, Group.OTHER) for n in nodes], timeout=timeout,
+            codec.make_get(group, p.id, group=True),
+            [(n, Group.OTHER) for n in nodes],
+            timeout=timeout,
             match=lambda m: m.data[0] == (0x80 | p.id),
         )
         return {k[0]: codec.decode_reply(v.data, p.id) for k, v in r.items()}
 
-    def set(self, node: int, name: str, value: int, *, table: PropertyTable | None = None,
-            group: bool = False, width: int = 32) -> None:
+    def set(
+        self,
+        node: int,
+        name: str,
+        value: int,
+        *,
+        table: PropertyTable | None = None,
+        group: bool = False,
+        width: int = 32,
+    ) -> None:
         """SET property ``name`` (never acknowledged)."""
         tab = table or (MOTOR_TABLE if group else self.table_for(node))
         self.dispatcher.send(codec.make_set(node, tab[name].id, value, group=group, width=width))
@@ -137,7 +155,14 @@ class Host:
         self.set(node, name, value, **kw)
         self.get(node, "STAT")
 
-    def wake(self, nodes: Sequence[int], *, spacing: float = 0.01, settle: float = 0.2, timeout: float = 2.0) -> None:
+    def wake(
+        self,
+        nodes: Sequence[int],
+        *,
+        spacing: float = 0.01,
+        settle: float = 0.2,
+        timeout: float = 2.0,
+    ) -> None:
         """libbarrett-style wake (SET STAT := 2 one at a time), then poll STAT until READY."""
         for n in nodes:
             self.dispatcher.send(codec.make_set(n, MONITOR_TABLE["STAT"].id, 2))
@@ -154,7 +179,9 @@ class Host:
                 if time.monotonic() > deadline:
                     raise TimeoutError(f"puck {n} did not wake")
 
-    def positions(self, group: int = Group.WAM, nodes: Sequence[int] = ARM_IDS, timeout: float = 0.5) -> dict[int, int | tuple[int, int]]:
+    def positions(
+        self, group: int = Group.WAM, nodes: Sequence[int] = ARM_IDS, timeout: float = 0.5
+    ) -> dict[int, int | tuple[int, int]]:
         """GET P to ``group``: node → decoded count (or (primary, secondary))."""
         keys = [(n, Group.MOTOR_POSITION) for n in nodes]
         r = self.dispatcher.request(codec.make_get_positions(group), keys, timeout=timeout)
@@ -299,16 +326,36 @@ def peer(request, sim_server, sim_process, host) -> Iterator:
         if not ok:
             pytest.skip(why)
 
-    def make(*, lockstep: bool = True, seed: int = 0, hand: bool = True, ft: bool = False,
-             auto_activate: bool = True, scene: str = "empty") -> Peer:
+    def make(
+        *,
+        lockstep: bool = True,
+        seed: int = 0,
+        hand: bool = True,
+        ft: bool = False,
+        auto_activate: bool = True,
+        scene: str = "empty",
+    ) -> Peer:
         if kind == "virtual":
-            server = sim_server(lockstep=lockstep, seed=seed, hand=hand, ft=ft,
-                                auto_activate=auto_activate, scene=scene)
+            server = sim_server(
+                lockstep=lockstep,
+                seed=seed,
+                hand=hand,
+                ft=ft,
+                auto_activate=auto_activate,
+                scene=scene,
+            )
             return Peer(kind, host(server.channel), server)
         if kind == "vcan":
             spec = f"socketcan:{os.environ.get('WAMCTL_VCAN_IFACE', 'vcan0')}"
-            server = sim_server(spec, lockstep=lockstep, seed=seed, hand=hand, ft=ft,
-                                auto_activate=auto_activate, scene=scene)
+            server = sim_server(
+                spec,
+                lockstep=lockstep,
+                seed=seed,
+                hand=hand,
+                ft=ft,
+                auto_activate=auto_activate,
+                scene=scene,
+            )
             return Peer(kind, host(spec), server)
         args = ["--seed", str(seed), "--scene", scene]
         if lockstep:

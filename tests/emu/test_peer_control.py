@@ -20,7 +20,7 @@ def _zero(h):
     """libbarrett's definePosition at home: IFAULT, SET P per puck, ZERO := 1."""
     h.set(10, "IFAULT", 5)
     counts = C.J2MP_WAM7W @ np.asarray(C.HOME_WAM7W) * 4096 / (2 * math.pi)
-    for n, c in zip(ARM_IDS, counts):
+    for n, c in zip(ARM_IDS, counts, strict=True):
         h.set(n, "P", math.floor(c))
     h.set(10, "ZERO", 1)
     h.get(10, "STAT")
@@ -46,10 +46,10 @@ def test_counts_start_arbitrary_and_zeroing_defines_them(peer):
     h = p.host
     h.wake(list(ARM_IDS))
     before = h.positions()
-    assert before != dict(zip(ARM_IDS, HOME_COUNTS))  # seeded random offsets: not zeroed yet
+    assert before != dict(zip(ARM_IDS, HOME_COUNTS, strict=True))  # random offsets: not zeroed
     _zero(h)
     after = h.positions()
-    for n, c in zip(ARM_IDS, HOME_COUNTS):
+    for n, c in zip(ARM_IDS, HOME_COUNTS, strict=True):
         assert abs(after[n] - c) <= 3, (n, after[n], c)  # the arm sits at home (it may sag a count)
     assert h.get(10, "ZERO") == 1
 
@@ -148,7 +148,11 @@ def test_ft_frames_and_tare(peer):
     force = codec.decode_ft_force(frames[(8, 10)][0].data)
     assert np.linalg.norm(force) > 1.0  # the hand's weight hangs on the sensor
     h.set(8, "FT", 0)  # tare
-    r = h.dispatcher.request_frames(codec.make_get(8, codec.PROP_FT), {(8, 10): 1, (8, 11): 1}, timeout=0.5)
+    r = h.dispatcher.request_frames(
+        codec.make_get(8, codec.PROP_FT), {(8, 10): 1, (8, 11): 1}, timeout=0.5
+    )
     assert np.linalg.norm(codec.decode_ft_force(r[(8, 10)][0].data)) < 0.5
     acc = h.dispatcher.request(codec.make_get(8, 64), [(8, Group.FT_ACCEL)], timeout=0.5)
-    assert 0.5 < np.linalg.norm(codec.decode_ft_accel(acc[(8, 12)].data)) < 30  # specific force incl. gravity
+    assert (
+        0.5 < np.linalg.norm(codec.decode_ft_accel(acc[(8, 12)].data)) < 30
+    )  # specific force incl. gravity

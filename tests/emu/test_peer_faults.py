@@ -30,7 +30,9 @@ def test_drop_rate_loses_replies(woken):
     server.faults.drop_rate = 0.3
     lost = 0
     for _ in range(40):
-        r = h.dispatcher.request(codec.make_get_positions(), [(n, 3) for n in ARM_IDS], timeout=0.05, partial=True)
+        r = h.dispatcher.request(
+            codec.make_get_positions(), [(n, 3) for n in ARM_IDS], timeout=0.05, partial=True
+        )
         lost += 7 - len(r)
     assert 40 < lost < 140  # about 30 % of 280
     assert server.faults.dropped == lost
@@ -102,7 +104,11 @@ def test_error_frames_reach_the_host(woken):
     while h.dispatcher.bus_off and time.monotonic() < deadline:
         time.sleep(0.01)
     kinds = [e.kind for e in h.dispatcher.events]
-    assert BusEventKind.ERROR_PASSIVE in kinds and BusEventKind.BUS_OFF in kinds and BusEventKind.RESTARTED in kinds
+    assert (
+        BusEventKind.ERROR_PASSIVE in kinds
+        and BusEventKind.BUS_OFF in kinds
+        and BusEventKind.RESTARTED in kinds
+    )
     with pytest.raises(ValueError):
         server.faults.error_frame("meltdown")
 

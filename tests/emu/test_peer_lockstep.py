@@ -21,7 +21,7 @@ def _trace(h, ticks: int = 300) -> list[tuple[int, ...]]:
     out = [tuple(h.positions()[n] for n in ARM_IDS)]  # before zeroing: the random offsets
     h.set(10, "IFAULT", 5)
     home = C.J2MP_WAM7W @ np.asarray(C.HOME_WAM7W) * 4096 / (2 * math.pi)
-    for n, c in zip(ARM_IDS, home):
+    for n, c in zip(ARM_IDS, home, strict=True):
         h.set(n, "P", math.floor(c))
     h.set(10, "ZERO", 1)
     target = home + np.array([800, -300, 300, 400, 200, -200, 300])
@@ -62,13 +62,21 @@ def test_one_period_per_tick(peer):
 
 @pytest.mark.parametrize(
     ("period", "dt", "n"),
-    [(0.002, 0.001, 2), (0.003, 0.001, 3), (0.001, 0.001, 1), (0.01, 0.0005, 20), (0.0035, 0.0005, 7)],
+    [
+        (0.002, 0.001, 2),
+        (0.003, 0.001, 3),
+        (0.001, 0.001, 1),
+        (0.01, 0.0005, 20),
+        (0.0035, 0.0005, 7),
+    ],
 )
 def test_check_period_accepts_integer_multiples(period, dt, n):
     assert check_period(period, dt) == n
 
 
-@pytest.mark.parametrize(("period", "dt"), [(0.0025, 0.001), (0.0005, 0.001), (0.002, 0.0), (math.nan, 0.001)])
+@pytest.mark.parametrize(
+    ("period", "dt"), [(0.0025, 0.001), (0.0005, 0.001), (0.002, 0.0), (math.nan, 0.001)]
+)
 def test_check_period_refuses_the_rest(period, dt):
     with pytest.raises(ValueError):
         check_period(period, dt)

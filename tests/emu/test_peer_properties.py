@@ -1,4 +1,4 @@
-"""Every property of every table is readable with the right width and writable (spec §2.2-2.3, §3)."""
+"""Every property of every table is readable with the right width and writable (spec §2-3)."""
 
 from __future__ import annotations
 
@@ -13,13 +13,47 @@ pytestmark = pytest.mark.timeout(90)
 #: Properties whose write has behaviour (or which are computed) and so do not read back what
 #: was written; each has its own test elsewhere.
 MOTOR_BEHAVIOUR = {
-    "STAT", "MODE", "P", "T", "CMD", "SAVE", "LOAD", "DEF", "ROLE", "VERS", "MECH", "V",
-    "IMOTOR", "SG", "E", "M", "HSG", "CTS", "IPNM",
+    "STAT",
+    "MODE",
+    "P",
+    "T",
+    "CMD",
+    "SAVE",
+    "LOAD",
+    "DEF",
+    "ROLE",
+    "VERS",
+    "MECH",
+    "V",
+    "IMOTOR",
+    "SG",
+    "E",
+    "M",
+    "HSG",
+    "CTS",
+    "IPNM",
 }
 SAFETY_BEHAVIOUR = {"STAT", "MODE", "SAVE", "LOAD", "DEF", "ROLE", "VERS", "PEN", "IFAULT"}
 SPECIAL_GET = {"P", "FT", "A"}
-FT_BEHAVIOUR = {"STAT", "SAVE", "LOAD", "DEF", "ROLE", "VERS", "FT", "A",
-                "FX", "FY", "FZ", "TX", "TY", "TZ", "AX", "AY", "AZ"}
+FT_BEHAVIOUR = {
+    "STAT",
+    "SAVE",
+    "LOAD",
+    "DEF",
+    "ROLE",
+    "VERS",
+    "FT",
+    "A",
+    "FX",
+    "FY",
+    "FZ",
+    "TX",
+    "TY",
+    "TZ",
+    "AX",
+    "AY",
+    "AZ",
+}
 
 
 def _bump(value: int, width: int) -> int:

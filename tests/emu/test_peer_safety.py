@@ -1,4 +1,4 @@
-"""The safety puck: activation, torque/velocity/heartbeat faults, IFAULT, E-stop, PEN (spec §4.5-4.6)."""
+"""Safety puck: activation, torque/velocity/heartbeat faults, IFAULT, E-stop, PEN (§4.5-4.6)."""
 
 from __future__ import annotations
 
@@ -28,7 +28,7 @@ def _bring_up(h, *, ticks: int = 8):
     h.set(4, "MODE", 0, group=True)
     h.set(10, "IFAULT", 5)
     counts = C.J2MP_WAM7W @ np.asarray(C.HOME_WAM7W) * 4096 / (2 * math.pi)
-    for n, c in zip(ARM_IDS, counts):
+    for n, c in zip(ARM_IDS, counts, strict=True):
         h.set(n, "P", math.floor(c))
     h.set(10, "ZERO", 1)
     h.set(10, "IFAULT", 5)
@@ -120,7 +120,7 @@ def test_heartbeat_fault_when_the_loop_stops(peer):
     h.wake(list(ARM_IDS))
     h.set(10, "IFAULT", 5)
     counts = C.J2MP_WAM7W @ np.asarray(C.HOME_WAM7W) * 4096 / (2 * math.pi)
-    for n, c in zip(ARM_IDS, counts):
+    for n, c in zip(ARM_IDS, counts, strict=True):
         h.set(n, "P", math.floor(c))
     h.set(10, "ZERO", 1)
     deadline = time.monotonic() + 5.0

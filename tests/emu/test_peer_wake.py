@@ -1,4 +1,4 @@
-"""Power-up, discovery and wake-up exactly as libbarrett does them (spec §4.4), over every transport."""
+"""Power-up, discovery and wake-up as libbarrett does them (spec §4.4), over every transport."""
 
 from __future__ import annotations
 
@@ -8,7 +8,14 @@ import pytest
 
 from wamctl.puck import codec
 from wamctl.puck.ids import ARM_IDS, HAND_IDS, Group
-from wamctl.puck.properties import MONITOR_TABLE, MOTOR_TABLE, SAFETY_TABLE, Role, RoleOption, table_for
+from wamctl.puck.properties import (
+    MONITOR_TABLE,
+    MOTOR_TABLE,
+    SAFETY_TABLE,
+    Role,
+    RoleOption,
+    table_for,
+)
 
 pytestmark = pytest.mark.timeout(60)
 

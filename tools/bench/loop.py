@@ -173,6 +173,8 @@ def figures(res: dict, bare: dict, period: float) -> dict[str, Any]:
         "missed_replies_per_1e4": {"value": missed, "target": 0,
                                    "ok": bool(res.get("missed_replies", 0) == 0 and not failed)},
         "completed": {"value": not failed, "error": res.get("error")},
+        "p99_lateness_us": {"control": lat["p99"], "bare": bare["lateness_us"]["p99"],
+                            "excess": lat["p99"] - bare["lateness_us"]["p99"]},
         "cpu_us_per_tick": {"value": res["process_cpu_s"] / ticks * 1e6,
                             "bare_loop": bare["cpu_us_per_tick"],
                             "control_thread": res.get("cpu_us_per_tick")},
@@ -192,8 +194,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--no-sched-fifo", action="store_true", help="do not ask for SCHED_FIFO")
     p.add_argument("--cpu", type=int, default=None, help="pin the control thread to this CPU")
     p.add_argument("--spin-us", type=float, default=350.0, help="spin margin before each deadline (µs)")
-    p.add_argument("--reply-fraction", type=float, default=0.75,
-                   help="replies must arrive within this fraction of the period (default 0.75)")
+    p.add_argument("--reply-fraction", type=float, default=0.9,
+                   help="replies must arrive within this fraction of the period (default 0.9: the "
+                        "python-can-remote round trip to another process has a p99 of 2-5 ms here)")
     p.add_argument("--max-missed", type=int, default=5,
                    help="watchdog: missed-reply ticks in a row that stop the run (default 5)")
     args = p.parse_args(argv)

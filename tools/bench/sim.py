@@ -7,8 +7,8 @@ Prints one JSON object.
   SimServer (arm + hand, 500 Hz control, 1 kHz physics) driven by a minimal raw-frame host
   loop that does a full control cycle each tick: GET P to 0x404 through a
   :class:`wamctl.bus.Dispatcher`, the seven replies, two packed torque frames (a joint PD on
-  counts). The arm is woken, zeroed and ACTIVE (TORQUE mode) as in normal use. Target ≥ 10×
-  (stretch 20×). Also reported across two processes (``wamctl sim serve --lockstep`` over
+  counts). The arm is woken, zeroed and ACTIVE (TORQUE mode) as in normal use. Target ≥ 10x
+  (stretch 20x). Also reported across two processes (``wamctl sim serve --lockstep`` over
   python-can-remote) for information.
 * ``realtime_cpu_share``: CPU time of a real-time ``wamctl sim serve`` process divided by wall
   time, idle and while a host in this process runs a 500 Hz control cycle against it
@@ -32,13 +32,13 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import numpy as np  # noqa: E402
-from _common import conditions, target  # noqa: E402
+import numpy as np
+from _common import conditions, target
 
-from wamctl.bus import Dispatcher, open_bus  # noqa: E402
-from wamctl.models import config as C  # noqa: E402
-from wamctl.puck import codec  # noqa: E402
-from wamctl.puck.ids import ARM_IDS, Group  # noqa: E402
+from wamctl.bus import Dispatcher, open_bus
+from wamctl.models import config as C
+from wamctl.puck import codec
+from wamctl.puck.ids import ARM_IDS, Group
 
 KEYS = [(n, Group.MOTOR_POSITION) for n in ARM_IDS]
 HOME = C.J2MP_WAM7W @ np.asarray(C.HOME_WAM7W) * 4096 / (2 * math.pi)
@@ -54,8 +54,12 @@ class RawHost:
         self.prev = None
 
     def get(self, node: int, prop: int) -> int:
-        r = self.d.request(codec.make_get(node, prop), [(node, Group.OTHER)], timeout=1.0,
-                           match=lambda m: m.data[0] == 0x80 | prop)
+        r = self.d.request(
+            codec.make_get(node, prop),
+            [(node, Group.OTHER)],
+            timeout=1.0,
+            match=lambda m: m.data[0] == 0x80 | prop,
+        )
         return codec.decode_reply(r[(node, Group.OTHER)].data, prop)
 
     def bring_up(self) -> None:
@@ -73,7 +77,7 @@ class RawHost:
                 if time.monotonic() > deadline:
                     raise RuntimeError(f"puck {n} did not wake")
         self.d.send(codec.make_set(10, 55, 5))  # IFAULT
-        for n, c in zip(ARM_IDS, HOME):
+        for n, c in zip(ARM_IDS, HOME, strict=True):
             self.d.send(codec.make_set(n, 48, math.floor(c)))
         self.d.send(codec.make_set(10, 42, 1))  # ZERO
         for _ in range(10):
@@ -180,7 +184,12 @@ def realtime_cpu(seconds: float) -> dict:
             serving = (_cpu_seconds(proc.pid) - c0) / (time.perf_counter() - t0)
         finally:
             host.close()
-        return {"idle": round(idle, 4), "serving_500hz": round(serving, 4), "late_ticks": late, "ticks": n}
+        return {
+            "idle": round(idle, 4),
+            "serving_500hz": round(serving, 4),
+            "late_ticks": late,
+            "ticks": n,
+        }
     finally:
         proc.terminate()
         proc.wait(5)
@@ -189,8 +198,12 @@ def realtime_cpu(seconds: float) -> dict:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="short runs")
-    parser.add_argument("--ticks", type=int, default=None, help="lockstep ticks per run (default 2500, quick 500)")
-    parser.add_argument("--repeats", type=int, default=None, help="lockstep runs (default 3, quick 1)")
+    parser.add_argument(
+        "--ticks", type=int, default=None, help="lockstep ticks per run (default 2500, quick 500)"
+    )
+    parser.add_argument(
+        "--repeats", type=int, default=None, help="lockstep runs (default 3, quick 1)"
+    )
     args = parser.parse_args(argv)
     ticks = args.ticks or (500 if args.quick else 2500)
     repeats = args.repeats or (1 if args.quick else 3)
@@ -202,14 +215,21 @@ def main(argv: list[str] | None = None) -> int:
     f = inproc["median"]
     out = {
         "lockstep_realtime_factor": target(f, 10, higher_is_better=True, unit="sim s / wall s"),
-        "lockstep_realtime_factor_stretch": target(f, 20, higher_is_better=True, unit="sim s / wall s"),
+        "lockstep_realtime_factor_stretch": target(
+            f, 20, higher_is_better=True, unit="sim s / wall s"
+        ),
         "lockstep_runs": inproc["runs"],
         "lockstep_two_process_factor": round(two, 2),
         "realtime_cpu_share": cpu,
         "conditions": conditions(
-            ticks=ticks, repeats=repeats, control_period=0.002, physics_dt=0.001, hand=True,
-            host="raw frames: GET P 0x404 + 7 replies + 2 packed torque frames per tick, Dispatcher",
-            realtime_window_s=seconds, quick=args.quick,
+            ticks=ticks,
+            repeats=repeats,
+            control_period=0.002,
+            physics_dt=0.001,
+            hand=True,
+            host="raw frames, Dispatcher: GET P 0x404, 7 replies, 2 packed torque frames per tick",
+            realtime_window_s=seconds,
+            quick=args.quick,
         ),
     }
     print(json.dumps(out))

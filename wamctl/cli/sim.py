@@ -38,16 +38,37 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("sim", help="the simulated WAM + BarrettHand (emulated pucks)")
     verbs = parser.add_subparsers(dest="sim_command", metavar="VERB")
     serve = verbs.add_parser("serve", help="run the emulator as its own process on 127.0.0.1")
-    serve.add_argument("--lockstep", action="store_true", help="advance one control period per GET P to group 4")
+    serve.add_argument(
+        "--lockstep", action="store_true", help="advance one control period per GET P to group 4"
+    )
     serve.add_argument("--scene", default="empty", help="scene name (default: empty)")
-    serve.add_argument("--port", type=int, default=None, help=f"remote server port (default {DEFAULT_PORT}; 0 = any free port)")
-    serve.add_argument("--bus", default=None, metavar="SPEC", help="bus for the pucks (default: a private virtual channel)")
+    serve.add_argument(
+        "--port",
+        type=int,
+        default=None,
+        help=f"remote server port (default {DEFAULT_PORT}; 0 = any free port)",
+    )
+    serve.add_argument(
+        "--bus",
+        default=None,
+        metavar="SPEC",
+        help="bus for the pucks (default: a private virtual channel)",
+    )
     serve.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     serve.add_argument("--ft", action="store_true", help="add the wrist F/T sensor (puck 8)")
     serve.add_argument("--no-hand", action="store_true", help="no BarrettHand (pucks 11-14)")
-    serve.add_argument("--no-auto-activate", action="store_true", help="never press Shift+Activate automatically")
-    serve.add_argument("--control-period", type=float, default=0.002, help="lockstep control period [s] (default 0.002)")
-    serve.add_argument("--physics-dt", type=float, default=0.001, help="physics step [s] (default 0.001)")
+    serve.add_argument(
+        "--no-auto-activate", action="store_true", help="never press Shift+Activate automatically"
+    )
+    serve.add_argument(
+        "--control-period",
+        type=float,
+        default=0.002,
+        help="lockstep control period [s] (default 0.002)",
+    )
+    serve.add_argument(
+        "--physics-dt", type=float, default=0.001, help="physics step [s] (default 0.001)"
+    )
     serve.add_argument("--json", action="store_true", help="print the ready line as JSON")
     serve.set_defaults(func=run)
     parser.set_defaults(func=_help(parser))
@@ -70,12 +91,16 @@ def run(args: argparse.Namespace) -> int:
     spec = args.bus or f"virtual:wamctl-sim-{os.getpid()}"
     parsed = parse_bus_spec(spec)
     if parsed.kind == "remote":
-        raise ConfigurationError("wamctl sim serve puts the pucks on a virtual or socketcan bus, not a remote one")
+        raise ConfigurationError(
+            "wamctl sim serve puts the pucks on a virtual or socketcan bus, not a remote one"
+        )
     port = args.port
     if port is None and parsed.kind == "virtual":
         port = DEFAULT_PORT
     if port is not None and parsed.kind != "virtual":
-        raise ConfigurationError("--port serves a virtual channel; with socketcan, connect to the interface directly")
+        raise ConfigurationError(
+            "--port serves a virtual channel; with socketcan, connect to the interface directly"
+        )
     try:
         server = SimServer(
             spec,
@@ -92,7 +117,7 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigurationError(str(exc)) from exc
     stop = threading.Event()
 
-    def _on_signal(signum, frame):  # noqa: ARG001
+    def _on_signal(signum, frame):
         stop.set()
 
     old = {s: signal.signal(s, _on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
@@ -116,7 +141,11 @@ def run(args: argparse.Namespace) -> int:
             "pid": os.getpid(),
         }
         mode = "lockstep" if server.lockstep else "real time"
-        emit(args, payload, f"wamctl sim: serving {url} ({mode}, scene {args.scene}, seed {args.seed})")
+        emit(
+            args,
+            payload,
+            f"wamctl sim: serving {url} ({mode}, scene {args.scene}, seed {args.seed})",
+        )
         while not stop.wait(0.2):
             if server.error is not None and not server.running:
                 break
