@@ -145,7 +145,8 @@ class _DyingBus(can.BusABC):
 
 
 def test_reader_death_is_reraised_on_the_next_call():
-    d = Dispatcher(_DyingBus())
+    bus = _DyingBus()
+    d = Dispatcher(bus)
     deadline = time.monotonic() + 2
     while d.alive and time.monotonic() < deadline:
         time.sleep(0.005)
@@ -153,6 +154,7 @@ def test_reader_death_is_reraised_on_the_next_call():
         d.send(codec.make_get(1, 5))
     assert isinstance(info.value.__cause__, OSError)
     d.close()
+    can.BusABC.shutdown(bus)
 
 
 def test_pending_wait_is_woken_by_reader_death():
@@ -161,12 +163,14 @@ def test_pending_wait_is_woken_by_reader_death():
             time.sleep(0.05)
             raise OSError("gone")
 
-    d = Dispatcher(SlowDeath())
+    bus = SlowDeath()
+    d = Dispatcher(bus)
     t0 = time.monotonic()
     with pytest.raises(BusError, match="gone"):
         d.request(codec.make_get(1, 5), [(1, 6)], timeout=5.0)
     assert time.monotonic() - t0 < 1.0
     d.close()
+    can.BusABC.shutdown(bus)
 
 
 def test_closed_dispatcher_refuses_calls(pair):
@@ -224,3 +228,51 @@ def test_server_killed_gives_bus_error_not_a_hang(remote_peer):
             d.request(codec.make_get_positions(), ARM, timeout=0.2)
     assert time.monotonic() - t0 < 10
     d.close()
+
+
+def test_inline_reader_serves_its_own_waits_and_other_threads(pair):
+    host, peer, stop = pair
+    positions_responder(peer, stop)
+    with Dispatcher(host) as d:
+        other: dict = {}
+
+        def other_thread():
+            # while the inline thread owns the bus, this thread's reply is routed by its pumps
+            other["value"] = codec.decode_reply(d.request(codec.make_get(4, 5), [(4, 6)], timeout=2.0)[(4, 6)].data, 5)
+
+        with d.inline():
+            t = threading.Thread(target=other_thread)
+            t.start()
+            for _ in range(200):
+                replies = d.request(codec.make_get_positions(), ARM, timeout=0.5)
+                assert len(replies) == 7
+                if "value" in other:
+                    break
+            t.join(2)
+        assert other["value"] == 40
+        # after the block the reader thread reads again
+        assert len(d.request(codec.make_get_positions(), ARM, timeout=0.5)) == 7
+
+
+def test_inline_reader_death_raises_bus_error_not_a_hang():
+    class DiesWhenInline(_DyingBus):
+        inline = False
+
+        def recv(self, timeout=None):
+            if self.inline:
+                raise OSError("socket closed under the control loop")
+            time.sleep(0.001)
+            return None
+
+    bus = DiesWhenInline()
+    d = Dispatcher(bus, poll=0.01)
+    with d.inline():
+        bus.inline = True
+        t0 = time.monotonic()
+        with pytest.raises(BusError, match="socket closed"):
+            d.request(codec.make_get(1, 5), [(1, 6)], timeout=5.0)
+        assert time.monotonic() - t0 < 1.0
+    with pytest.raises(BusError):
+        d.send(codec.make_get(1, 5))
+    d.close()
+    can.BusABC.shutdown(bus)

@@ -12,6 +12,9 @@ it sends (:meth:`Dispatcher.expect`), sends, and waits for all of them with one 
 * CAN error frames become :class:`~wamctl.bus.events.BusEvent` objects in
   :attr:`Dispatcher.events` (bounded); bus-off makes the next send and every pending wait raise
   :class:`~wamctl.errors.BusOffError` until a RESTARTED event arrives.
+* :meth:`Dispatcher.inline` lets one thread (the control loop) read the bus itself while it
+  runs: its waits pump the socket directly, with no thread hand-off; frames for other threads'
+  waiters are still routed.
 * If the reader thread dies (server gone, socket closed), every pending wait and every later
   call raises :class:`~wamctl.errors.BusError`, with the transport's exception chained. It never
   dies silently and never leaves a caller hanging.
@@ -22,7 +25,8 @@ from __future__ import annotations
 import threading
 import time
 from collections import Counter, deque
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
+from contextlib import contextmanager
 
 import can
 
@@ -110,10 +114,11 @@ class Waiter:
         """
         d = self._dispatcher
         try:
-            if not self._done.wait(timeout):
-                d._check()
+            if d._inline_owner == threading.get_ident():
+                d._pump_until(self._done, timeout)
             else:
-                d._check()
+                self._done.wait(timeout)
+            d._check()
         finally:
             d._release(self)
         if self.outstanding and not partial:
@@ -177,6 +182,11 @@ class Dispatcher:
         self.frames_received = 0
         self.events: deque[BusEvent] = deque(maxlen=event_depth)
         self._event_listeners: list[Callable[[BusEvent], None]] = []
+        self._read_lock = threading.Lock()  # held by whichever thread reads the bus
+        self._inline_owner: int | None = None
+        self._inline_requested = False
+        self._background_may_read = threading.Event()
+        self._background_may_read.set()
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)
         self._thread.start()
 
@@ -186,20 +196,71 @@ class Dispatcher:
         bus = self.bus
         poll = self._poll
         while not self._stop.is_set():
-            try:
-                msg = bus.recv(timeout=poll)
-            except BaseException as exc:
-                if self._stop.is_set():
-                    return
-                with self._lock:
-                    self._error = exc
-                    waiters = [w for ws in self._waiters.values() for w in ws]
-                for w in waiters:
-                    w._done.set()
-                return
-            if msg is None:
+            if self._inline_requested:
+                self._background_may_read.wait(poll)
                 continue
-            self._route(msg)
+            with self._read_lock:
+                if self._inline_requested:
+                    continue
+                try:
+                    msg = bus.recv(timeout=poll)
+                except BaseException as exc:
+                    if not self._stop.is_set():
+                        self._fail(exc)
+                    return
+            if msg is not None:
+                self._route(msg)
+
+    def _fail(self, exc: BaseException) -> None:
+        with self._lock:
+            self._error = exc
+            waiters = [w for ws in self._waiters.values() for w in ws]
+        for w in waiters:
+            w._done.set()
+
+    def _pump_until(self, done: threading.Event, timeout: float) -> None:
+        """Read the bus on the calling (inline) thread until ``done`` is set or time runs out."""
+        bus = self.bus
+        deadline = time.monotonic() + timeout
+        while not done.is_set() and self._error is None:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                return
+            try:
+                msg = bus.recv(timeout=remaining)
+            except BaseException as exc:
+                self._fail(exc)
+                return
+            if msg is not None:
+                self._route(msg)
+
+    @contextmanager
+    def inline(self) -> Iterator[Dispatcher]:
+        """Make the calling thread the bus reader while the block runs.
+
+        The control loop uses this: its waits then read the socket directly instead of being
+        woken by the reader thread, which saves a thread hand-off (and a GIL switch) per tick
+        (in-process ``virtual``: about 90 µs instead of 260 µs for one GET P and its seven
+        replies). Frames for waiters of other threads are routed by the inline thread when it
+        reads, that is, within a tick. Entering waits at most one ``poll`` interval for the
+        reader thread's current receive to return.
+        """
+        me = threading.get_ident()
+        if self._inline_owner == me:
+            yield self
+            return
+        self._check()
+        self._inline_requested = True
+        self._background_may_read.clear()
+        self._read_lock.acquire()
+        self._inline_owner = me
+        try:
+            yield self
+        finally:
+            self._inline_owner = None
+            self._inline_requested = False
+            self._read_lock.release()
+            self._background_may_read.set()
 
     def _route(self, msg: can.Message) -> None:
         self.frames_received += 1

@@ -24,6 +24,7 @@ blocks do (the statistics are preallocated ring buffers).
 
 from __future__ import annotations
 
+import contextlib
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -256,6 +257,10 @@ class LoopRunner:
         ``on_tick(state)`` after each tick's torques went out (logging; keep it cheap).
     name : str
         Thread name.
+    inline_reader : bool
+        Let the control thread read the bus itself while it runs
+        (:meth:`wamctl.bus.Dispatcher.inline`), instead of being woken by the dispatcher's
+        reader thread: one thread hand-off (and GIL switch) less per tick.
 
     Examples
     --------
@@ -281,7 +286,9 @@ class LoopRunner:
         activate_timeout: float | None = None,
         on_tick: Callable[[ControlState], None] | None = None,
         name: str = "wamctl-control",
+        inline_reader: bool = True,
     ) -> None:
+        self.inline_reader = inline_reader
         self.clock = clock if clock is not None else RealTimeClock()
         self._engine = _Engine(
             robot, blocks, period=period, watchdog=watchdog, estimator=estimator,
@@ -416,8 +423,14 @@ class LoopRunner:
             self._started.set()
             return
         self._started.set()
+        reader = contextlib.nullcontext()
+        dispatcher = getattr(eng.robot, "dispatcher", None) if self.inline_reader else None
+        if dispatcher is not None and hasattr(dispatcher, "inline"):
+            # the control thread reads the bus itself: no hand-off from the reader thread
+            reader = dispatcher.inline()
         try:
             try:
+                reader.__enter__()
                 tick = eng.tick
                 while not stop.is_set():
                     deadline, wake, skipped = clock.wait()
@@ -434,6 +447,7 @@ class LoopRunner:
             except BaseException as exc:
                 self._error = exc
         finally:
+            reader.__exit__(None, None, None)
             eng.stats.cpu_s = time.thread_time() - cpu0
             eng.stats.wall_s = time.perf_counter() - wall0
             clock.exit_thread()
