@@ -47,6 +47,7 @@ from typing import Any
 import can
 import numpy as np
 
+from sim_bus.direct import DirectBus
 from sim_bus.faults import DelayedSender, FaultInjector
 from sim_bus.firmware.base import Frame, PuckFirmware
 from sim_bus.firmware.ft import ForceTorquePuck
@@ -185,6 +186,7 @@ class SimServer:
         self._started = False
         self._delayed: DelayedSender | None = None
         self._fast_virtual = False
+        self._direct = False
 
         if world is None:
             from sim_bus.physics import World
@@ -247,7 +249,6 @@ class SimServer:
         self._aux_groups: frozenset[int] = frozenset()
         self._aux_stale = False
         self._controlled: tuple[PuckFirmware, ...] = ()
-        self._braking: tuple[ArmPuck, ...] = ()
         self._arm_tau_sent: list[float] | None = None
         self._hand_tau_sent: list[float] | None = None
         self._control_dirty = True
@@ -278,9 +279,14 @@ class SimServer:
             assert self._bus_spec is not None
             self._bus = open_bus(self._bus_spec)
         self._fast_virtual = _is_plain_virtual(self._bus)
+        self._direct = isinstance(self._bus, DirectBus)
         self._stop.clear()
-        rx = threading.Thread(target=self._rx_loop, name="sim-rx", daemon=True)
-        self._threads = [rx]
+        self._threads = []
+        if self._direct:
+            # wamsim channel: frames are handled in the sender's thread, no receive thread
+            self._bus.set_handler(self._handle_guarded)
+        else:
+            self._threads.append(threading.Thread(target=self._rx_loop, name="sim-rx", daemon=True))
         if not self.lockstep:
             self._threads.append(
                 threading.Thread(target=self._physics_loop, name="sim-physics", daemon=True)
@@ -295,6 +301,8 @@ class SimServer:
         if not self._started:
             return
         self._stop.set()
+        if self._direct and self._bus is not None:
+            self._bus.set_handler(None)
         for t in self._threads:
             if t is not threading.current_thread():
                 t.join(timeout=2.0)
@@ -390,7 +398,8 @@ class SimServer:
 
     def _build_control(self) -> None:
         self._controlled = tuple(p for p in self.pucks.values() if p.needs_control)
-        self._braking = tuple(p for p in self.arm_pucks if p.braking)
+        if hasattr(self.world, "set_arm_motor_braking"):
+            self.world.set_arm_motor_braking([p.brake_damping for p in self.arm_pucks])
         self._control_dirty = False
 
     def _push_torques(self) -> None:
@@ -457,8 +466,6 @@ class SimServer:
         w = self.world
         dt = self.physics_dt
         try:
-            for p in self._braking:
-                p.brake_torque()
             controlled = self._controlled
             if not controlled:
                 self._push_torques()
@@ -518,12 +525,16 @@ class SimServer:
                 return
             if msg is None:
                 continue
-            try:
-                handle(msg)
-            except Exception as exc:  # a bug in a handler must not kill the bus
-                self.stats["handler_errors"] += 1
-                self.error = self.error or exc
-                log.exception("sim: handler failed on %s", msg)
+            self._handle_guarded(msg, handle)
+
+    def _handle_guarded(self, msg: can.Message, handle: Any = None) -> None:
+        """Handle one frame; a bug in a handler is recorded and logged, never kills the bus."""
+        try:
+            (handle or self._handle)(msg)
+        except Exception as exc:
+            self.stats["handler_errors"] += 1
+            self.error = self.error or exc
+            log.exception("sim: handler failed on %s", msg)
 
     def _handle(self, msg: can.Message) -> None:
         self.stats["frames_in"] += 1
@@ -617,6 +628,14 @@ class SimServer:
     def _send_frames(self, frames: list[Frame]) -> None:
         faults = self.faults
         delayed = faults.latency or faults.jitter
+        if self._direct and not delayed:
+            try:
+                self.stats["frames_out"] += self._bus.send_frames(frames)
+            except Exception as exc:
+                if not self._stop.is_set():
+                    self.stats["send_errors"] += 1
+                    log.warning("sim: send failed: %s", exc)
+            return
         if self._fast_virtual and not delayed:
             try:
                 self._virtual_send_batch(frames)
@@ -754,7 +773,7 @@ def _is_plain_virtual(bus: can.BusABC) -> bool:
 
 
 class RemoteBridge:
-    """An embedded python-can-remote server on 127.0.0.1 for a ``virtual`` channel.
+    """An embedded python-can-remote server on 127.0.0.1 for a ``virtual`` or ``wamsim`` channel.
 
     Other processes then reach the simulated bus with
     ``open_bus("remote:ws://127.0.0.1:PORT/")``. python-can-remote has no authentication:
@@ -763,19 +782,23 @@ class RemoteBridge:
     Parameters
     ----------
     channel : str
-        The virtual channel name (without ``virtual:``).
+        The channel name (without ``virtual:`` / ``sim:``).
+    interface : {"virtual", "wamsim"}
+        The in-process bus type the pucks are on.
     port : int
         TCP port, 0 for a free one (see :attr:`port`).
     host : str
         Must be a loopback address.
     """
 
-    def __init__(self, channel: str, port: int = 0, host: str = "127.0.0.1"):
+    def __init__(self, channel: str, port: int = 0, host: str = "127.0.0.1", *, interface: str = "virtual"):
+        if interface not in ("virtual", "wamsim"):
+            raise ValueError(f"the remote bridge serves a virtual or wamsim channel, not {interface!r}")
         if host not in ("127.0.0.1", "localhost", "::1"):
             raise ValueError(f"the remote bridge only binds loopback addresses, got {host!r}")
         from can_remote import RemoteServer
 
-        self._server = RemoteServer(host, port, interface="virtual", channel=channel)
+        self._server = RemoteServer(host, port, interface=interface, channel=channel)
         self.host = host
         self.port = int(self._server.server_address[1])
         self._thread = threading.Thread(

@@ -48,11 +48,14 @@ __all__ = [
 MOTOR_VERSION = 200
 #: ROLE of a WAM puck: TATER + magnetic encoder on the serial interface (spec §4.1).
 ARM_ROLE = Role.TATER | RoleOption.MAG_ENC_ON_SERIAL
-#: Resistive braking in IDLE, motor side [N·m·s/rad] for pucks 1-7 (emulator's choice). The
-#: braking torque is recomputed once per control period in lockstep (once per physics step
-#: in real time), so it stays inside the explicit-stability bound 2·rotor_inertia/period at
-#: 2 ms even for the rotor alone.
-BRAKE_DAMPING = (0.02, 0.02, 0.02, 0.02, 0.005, 0.005, 0.0005)
+#: Resistive braking of a motor whose puck does not drive it (IDLE, RESET, unpowered), motor
+#: side [N·m·s/rad] for pucks 1-7 — the emulator's reading of "the WAM resistively brakes"
+#: (spec §4.6): shorted windings give b = kt²/R; with the third-party kt of spec §7.6
+#: (0.457 / 0.236 / 0.067 N·m/A) and winding resistances of about 0.4-1 Ω this is
+#: 0.2-0.5 / 0.05-0.15 / 0.005-0.01. UNCONFIRMED. Applied as implicit tendon damping by the
+#: World (``set_arm_motor_braking``), so it is stable at any value; reflected to the joints it
+#: is hundreds of N·m·s/rad at J1-J4, so an idle arm sinks only slowly, as the real one does.
+BRAKE_DAMPING = (0.4, 0.4, 0.4, 0.4, 0.12, 0.12, 0.01)
 _TWO_PI = 2.0 * math.pi
 
 
@@ -270,9 +273,10 @@ class MotorPuck(PuckFirmware):
         self.plant.tau[self.axis] = 0.0
         self._refresh_control()
 
-    def brake_torque(self) -> None:
-        """IDLE: resistive braking (the windings are shorted, powered or not), set before a step."""
-        self.plant.tau[self.axis] = -self.brake * self.plant.qd[self.axis]
+    @property
+    def brake_damping(self) -> float:
+        """Motor-side damping this puck's motor gets now: resistive braking unless driven."""
+        return self.brake if self.braking else 0.0
 
     def _random_offsets(self) -> tuple[int, int]:
         if self.server is None:

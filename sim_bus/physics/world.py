@@ -152,6 +152,9 @@ class World:
         a_s = _contiguous(np.array(aid))
         assert a_s is not None
         self._ctrl_arm = d.ctrl[a_s]
+        self._arm_tendon_ids = np.array([m.tendon(f"wam_motor{i + 1}_tendon").id for i in range(7)])
+        self._arm_tendon_damping0 = m.tendon_damping[self._arm_tendon_ids].copy()
+        self._arm_braking = np.zeros(7)
         self._j2mp = np.ascontiguousarray(C.J2MP_WAM7W)
         self._j2mp_T = np.ascontiguousarray(self._j2mp.T)
         self._buf7 = np.empty(7)
@@ -381,6 +384,27 @@ class World:
         if t.shape != (7,) or not math.isfinite(float(np.dot(t, t))):
             raise ConfigurationError(f"arm motor torques must be 7 finite floats, got {t!r}")
         self._ctrl_arm[:] = t
+
+    def set_arm_motor_braking(self, damping: Any) -> None:
+        """Add motor-side viscous damping [N·m·s/rad] to each arm motor, held until changed.
+
+        Models the resistive braking of a puck that is not driving its motor (IDLE, RESET, or
+        unpowered in E-stop: the windings are shorted). It is applied as MuJoCo tendon damping,
+        which the implicit integrator treats implicitly, so any value is stable at any step
+        (an explicit torque ``-b·ω`` computed once per control period is not).
+
+        Parameters
+        ----------
+        damping : array_like, shape (7,)
+            Extra damping per motor, ≥ 0; zeros for motors that are driven.
+        """
+        b = np.asarray(damping, dtype=float)
+        if b.shape != (7,) or not np.all(np.isfinite(b)) or np.any(b < 0):
+            raise ConfigurationError(f"arm motor braking must be 7 finite values >= 0, got {b!r}")
+        if np.array_equal(b, self._arm_braking):
+            return
+        self._arm_braking[:] = b
+        self.model.tendon_damping[self._arm_tendon_ids] = self._arm_tendon_damping0 + b
 
     # ------------------------------------------------------------------ arm, joint side
     def arm_joint_positions(self, out: np.ndarray | None = None) -> np.ndarray:

@@ -103,21 +103,23 @@ class RawHost:
             pass
 
 
-def lockstep_in_process(ticks: int, repeats: int) -> dict:
+def lockstep_in_process(ticks: int, repeats: int, transport: str = "sim") -> dict:
+    """Lockstep speed in one process on ``transport`` ("sim": the wamsim channel, "virtual")."""
     from sim_bus.server import SimServer
 
     factors = []
     for r in range(repeats):
-        spec = f"virtual:bench-sim-{os.getpid()}-{r}"
+        spec = f"{transport}:bench-sim-{os.getpid()}-{r}"
         with SimServer(spec, lockstep=True, seed=r, hand=True) as server:
             host = RawHost(spec)
             try:
                 host.bring_up()
                 t_sim0 = server.sim_time
-                t0 = time.perf_counter()
-                for _ in range(ticks):
-                    host.tick()
-                wall = time.perf_counter() - t0
+                with host.d.inline():  # the host reads the bus itself, as the control loop does
+                    t0 = time.perf_counter()
+                    for _ in range(ticks):
+                        host.tick()
+                    wall = time.perf_counter() - t0
                 factors.append((server.sim_time - t_sim0) / wall)
             finally:
                 host.close()
@@ -209,7 +211,8 @@ def main(argv: list[str] | None = None) -> int:
     repeats = args.repeats or (1 if args.quick else 3)
     seconds = 1.0 if args.quick else 3.0
 
-    inproc = lockstep_in_process(ticks, repeats)
+    inproc = lockstep_in_process(ticks, repeats, "sim")
+    inproc_virtual = lockstep_in_process(ticks, repeats, "virtual")
     two = lockstep_two_processes(ticks)
     cpu = realtime_cpu(seconds)
     f = inproc["median"]
@@ -219,6 +222,8 @@ def main(argv: list[str] | None = None) -> int:
             f, 20, higher_is_better=True, unit="sim s / wall s"
         ),
         "lockstep_runs": inproc["runs"],
+        "lockstep_virtual_bus_factor": round(inproc_virtual["median"], 2),
+        "lockstep_virtual_bus_runs": inproc_virtual["runs"],
         "lockstep_two_process_factor": round(two, 2),
         "realtime_cpu_share": cpu,
         "conditions": conditions(
@@ -227,7 +232,9 @@ def main(argv: list[str] | None = None) -> int:
             control_period=0.002,
             physics_dt=0.001,
             hand=True,
-            host="raw frames, Dispatcher: GET P 0x404, 7 replies, 2 packed torque frames per tick",
+            host="raw frames, Dispatcher (inline reader): GET P 0x404, 7 replies, 2 packed torque frames per tick",
+            transport="target on the in-process wamsim channel (sim:NAME, the default of --sim); "
+            "python-can virtual reported beside it",
             realtime_window_s=seconds,
             quick=args.quick,
         ),

@@ -6,6 +6,9 @@ spec                                   transport
 ``virtual:NAME``                       python-can's in-process ``virtual`` bus (tests, demo)
 ``socketcan:IFACE``                    a SocketCAN interface (``can0``, ``wamcan0``, ``vcan0``)
 ``remote:ws://127.0.0.1:PORT/``        python-can-remote across processes (the simulator's server)
+``sim:NAME``                           the simulator's in-process ``wamsim`` channel: the emulated
+                                       pucks answer in the sender's thread (``sim_bus.direct``;
+                                       python-can finds it through its ``can.interface`` entry point)
 =====================================  =============================================================
 
 python-can-remote has no authentication, so a remote spec must point at a loopback address
@@ -24,7 +27,7 @@ from wamctl.errors import BusError, ConfigurationError
 
 __all__ = ["BusSpec", "close_bus", "open_bus", "parse_bus_spec"]
 
-_KINDS = ("virtual", "socketcan", "remote")
+_KINDS = ("virtual", "socketcan", "remote", "sim")
 
 
 @dataclass(frozen=True)
@@ -57,8 +60,8 @@ def parse_bus_spec(spec: str, *, allow_non_loopback: bool = False) -> BusSpec:
     """
     if not isinstance(spec, str) or ":" not in spec:
         raise ConfigurationError(
-            f"bus spec must look like 'virtual:NAME', 'socketcan:IFACE' or "
-            f"'remote:ws://127.0.0.1:PORT/', got {spec!r}"
+            f"bus spec must look like 'virtual:NAME', 'socketcan:IFACE', "
+            f"'remote:ws://127.0.0.1:PORT/' or 'sim:NAME', got {spec!r}"
         )
     kind, _, channel = spec.partition(":")
     kind = kind.strip().lower()
@@ -107,6 +110,8 @@ def open_bus(spec: str | BusSpec, *, allow_non_loopback: bool = False, **kwargs)
             return can.Bus(interface="virtual", channel=parsed.channel, **kwargs)
         if parsed.kind == "socketcan":
             return can.Bus(interface="socketcan", channel=parsed.channel, **kwargs)
+        if parsed.kind == "sim":
+            return can.Bus(interface="wamsim", channel=parsed.channel, **kwargs)
         return can.Bus(interface="remote", channel=parsed.channel, **kwargs)
     except (OSError, can.CanError, ImportError) as exc:
         raise BusError(f"cannot open bus {parsed}: {exc}") from exc

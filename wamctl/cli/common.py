@@ -2,7 +2,9 @@
 
 Every command takes ``--bus SPEC`` (``virtual:NAME``, ``socketcan:IFACE``,
 ``remote:ws://127.0.0.1:PORT/``; default ``socketcan:wamcan0``, the name the udev rules give
-the adapter), ``--sim`` to start the emulator in this process on a private virtual bus (with
+the adapter), ``--sim`` to start the emulator in this process on a private in-process ``wamsim`` channel
+(``sim:NAME``: the emulated pucks answer in the sender's thread; ``--bus virtual:NAME`` puts
+them on a python-can virtual channel instead) (with
 ``--lockstep``, ``--scene`` and ``--seed``), and ``--json`` for machine-readable output.
 """
 
@@ -78,7 +80,7 @@ def bus_session(args: argparse.Namespace, **server_options: Any) -> Iterator[Bus
         from sim_bus.server import SimServer  # the simulator is optional at run time
 
         _session_counter += 1
-        spec = spec or f"virtual:wamctl-sim-{os.getpid()}-{_session_counter}"
+        spec = spec or f"sim:wamctl-sim-{os.getpid()}-{_session_counter}"
         server = SimServer(
             spec,
             scene=args.scene,

@@ -5,7 +5,10 @@
     wamctl sim serve [--lockstep] [--scene NAME] [--port N] [--bus SPEC] [--seed N]
                      [--ft] [--no-hand] [--json]
 
-The emulator owns a python-can ``virtual`` bus and serves it to other processes through an
+The emulator owns an in-process bus — by default a ``wamsim`` channel (``sim:NAME``), on which
+the pucks answer in the thread that delivers the frame, so the python-can-remote server's
+receive thread hands each host frame straight to the emulated pucks; ``--bus virtual:NAME``
+puts them on a python-can ``virtual`` channel instead — and serves it to other processes through an
 embedded python-can-remote server on 127.0.0.1 (``--port``, default 54701, 0 = any free port);
 drivers connect with ``--bus remote:ws://127.0.0.1:PORT/``. With ``--bus socketcan:vcan0``
 (where SocketCAN exists) the pucks sit on that interface instead and no remote server is
@@ -14,7 +17,7 @@ started unless ``--port`` is given explicitly.
 Once everything listens, one line is printed (a JSON object with ``--json``) so that a parent
 process can wait for it::
 
-    {"url": "remote:ws://127.0.0.1:54701/", "bus": "virtual:wamctl-sim-1234", "lockstep": true, ...}
+    {"url": "remote:ws://127.0.0.1:54701/", "bus": "sim:wamctl-sim-1234", "lockstep": true, ...}
 
 SIGTERM and SIGINT stop the server cleanly (exit code 0).
 """
@@ -88,18 +91,19 @@ def run(args: argparse.Namespace) -> int:
     from wamctl.bus import parse_bus_spec
     from wamctl.errors import ConfigurationError
 
-    spec = args.bus or f"virtual:wamctl-sim-{os.getpid()}"
+    spec = args.bus or f"sim:wamctl-sim-{os.getpid()}"
     parsed = parse_bus_spec(spec)
     if parsed.kind == "remote":
         raise ConfigurationError(
             "wamctl sim serve puts the pucks on a virtual or socketcan bus, not a remote one"
         )
     port = args.port
-    if port is None and parsed.kind == "virtual":
+    in_process = parsed.kind in ("virtual", "sim")
+    if port is None and in_process:
         port = DEFAULT_PORT
-    if port is not None and parsed.kind != "virtual":
+    if port is not None and not in_process:
         raise ConfigurationError(
-            "--port serves a virtual channel; with socketcan, connect to the interface directly"
+            "--port serves an in-process channel; with socketcan, connect to the interface directly"
         )
     try:
         server = SimServer(
@@ -125,7 +129,8 @@ def run(args: argparse.Namespace) -> int:
     server.start()
     try:
         if port is not None:
-            bridge = RemoteBridge(parsed.channel, port).start()
+            interface = "wamsim" if parsed.kind == "sim" else "virtual"
+            bridge = RemoteBridge(parsed.channel, port, interface=interface).start()
         url = f"remote:{bridge.url}" if bridge is not None else spec
         payload = {
             "url": url,
