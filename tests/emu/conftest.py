@@ -370,3 +370,42 @@ def peer(request, sim_server, sim_process, host) -> Iterator:
         return Peer(kind, host(sp.spec), None, sp)
 
     yield make
+
+
+# ------------------------------------------------------------------ driver-level fixtures
+
+
+@pytest.fixture(scope="module")
+def dyn():
+    """The driver's Pinocchio model (built once per module)."""
+    from wamctl.dynamics import WamDynamics
+
+    return WamDynamics()
+
+
+@pytest.fixture
+def robot_on(sim_server):
+    """Factory: ``(server, robot) = robot_on(seed=.., lockstep=.., activate=..)``.
+
+    An emulator on its own channel and a driver connected to it through ``wamctl.robot.connect``
+    (woken, zeroed and, unless ``activate=False``, ACTIVE). Closed at teardown.
+    """
+    from wamctl.bus import Dispatcher, open_bus
+    from wamctl.robot import connect
+
+    opened = []
+
+    def make(seed: int = 0, *, lockstep: bool = True, activate: bool = True, **kw):
+        server = sim_server(lockstep=lockstep, seed=seed, **kw)
+        bus = open_bus(server.channel)
+        d = Dispatcher(bus)
+        opened.append((d, bus))
+        robot = connect(d, wake_settle=0.05, ft=False)
+        if activate:
+            robot.activate(5.0)
+        return server, robot
+
+    yield make
+    for d, bus in opened:
+        d.close()
+        bus.shutdown()

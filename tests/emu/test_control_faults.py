@@ -9,7 +9,6 @@ import time
 import numpy as np
 import pytest
 
-from wamctl.bus import Dispatcher, open_bus
 from wamctl.control import (
     GravityCompensation,
     LockstepClock,
@@ -20,36 +19,8 @@ from wamctl.control import (
 from wamctl.control.apps import arm_estimator, arm_torque_limits
 from wamctl.errors import SafetyFault, WatchdogError
 from wamctl.puck.properties import MotorMode, SafetyMode
-from wamctl.robot import connect
 
 pytestmark = pytest.mark.timeout(120)
-
-
-@pytest.fixture(scope="module")
-def dyn():
-    from wamctl.dynamics import WamDynamics
-
-    return WamDynamics()
-
-
-@pytest.fixture
-def robot_on(sim_server):
-    opened = []
-
-    def make(*, lockstep: bool = True, seed: int = 0, activate: bool = True):
-        server = sim_server(lockstep=lockstep, seed=seed)
-        bus = open_bus(server.channel)
-        d = Dispatcher(bus)
-        opened.append((d, bus))
-        robot = connect(d, wake_settle=0.05, ft=False)
-        if activate:
-            robot.activate(5.0)
-        return server, robot
-
-    yield make
-    for d, bus in opened:
-        d.close()
-        bus.shutdown()
 
 
 class Hang:

@@ -8,7 +8,6 @@ import json
 import numpy as np
 import pytest
 
-from wamctl.bus import Dispatcher, open_bus
 from wamctl.control import (
     GravityCompensation,
     JointHold,
@@ -17,37 +16,11 @@ from wamctl.control import (
     ToolDrift,
 )
 from wamctl.control.apps import arm_estimator, arm_torque_limits, run_gravity_compensation
+from wamctl.bus import Dispatcher, open_bus
 from wamctl.models import config as C
 from wamctl.robot import connect
 
 pytestmark = pytest.mark.timeout(120)
-
-
-@pytest.fixture(scope="module")
-def dyn():
-    from wamctl.dynamics import WamDynamics
-
-    return WamDynamics()
-
-
-@pytest.fixture
-def robot_on(sim_server):
-    """Factory: ``(server, robot) = robot_on(seed=..)``: a lockstep emulator, connected + ACTIVE."""
-    opened = []
-
-    def make(seed: int = 0, **kw):
-        server = sim_server(lockstep=True, seed=seed, **kw)
-        bus = open_bus(server.channel)
-        d = Dispatcher(bus)
-        opened.append((d, bus))
-        robot = connect(d, wake_settle=0.05, ft=False)
-        robot.activate(5.0)
-        return server, robot
-
-    yield make
-    for d, bus in opened:
-        d.close()
-        bus.shutdown()
 
 
 def random_poses(dyn, n, seed):

@@ -25,6 +25,7 @@ SIGTERM and SIGINT stop the server cleanly (exit code 0).
 from __future__ import annotations
 
 import argparse
+import gc
 import os
 import signal
 import threading
@@ -127,6 +128,11 @@ def run(args: argparse.Namespace) -> int:
     old = {s: signal.signal(s, _on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
     bridge = None
     server.start()
+    # Everything built so far (MuJoCo model, pucks, imports: ~10⁵ objects) is long-lived:
+    # move it out of the collector's reach, so that a collection never walks it and stalls
+    # the replies of a real-time host for tens of milliseconds (transport_and_timing.md).
+    gc.collect()
+    gc.freeze()
     try:
         if port is not None:
             interface = "wamsim" if parsed.kind == "sim" else "virtual"

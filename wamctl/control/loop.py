@@ -216,7 +216,30 @@ def _fail(engine: _Engine, exc: BaseException) -> BaseException:
     return exc
 
 
-class LoopRunner:
+class _EngineView:
+    """What both runners show of their engine: the live state, statistics and watchdog."""
+
+    _engine: _Engine
+
+    @property
+    def state(self) -> ControlState:
+        return self._engine.state
+
+    @property
+    def stats(self) -> TickStats:
+        return self._engine.stats
+
+    @property
+    def watchdog(self) -> Watchdog:
+        return self._engine.watchdog
+
+    @property
+    def stopped_safely(self) -> bool:
+        """True once ``safe_stop()`` went out after an error or a clean ``on_stop="idle"``."""
+        return self._engine.stopped_safely
+
+
+class LoopRunner(_EngineView):
     """Runs the blocks at a fixed rate in a dedicated thread.
 
     Parameters
@@ -311,18 +334,6 @@ class LoopRunner:
         return self._engine.period
 
     @property
-    def state(self) -> ControlState:
-        return self._engine.state
-
-    @property
-    def stats(self) -> TickStats:
-        return self._engine.stats
-
-    @property
-    def watchdog(self) -> Watchdog:
-        return self._engine.watchdog
-
-    @property
     def error(self) -> BaseException | None:
         """The error that ended the run (also raised by :meth:`join`)."""
         return self._error
@@ -330,11 +341,6 @@ class LoopRunner:
     @property
     def running(self) -> bool:
         return self._thread is not None and self._thread.is_alive()
-
-    @property
-    def stopped_safely(self) -> bool:
-        """True once ``safe_stop()`` went out after an error or a clean ``on_stop="idle"``."""
-        return self._engine.stopped_safely
 
     # -- control -------------------------------------------------------------------------
     def start(self, *, seconds: float | None = None, ticks: int | None = None) -> LoopRunner:
@@ -453,7 +459,7 @@ class LoopRunner:
             clock.exit_thread()
 
 
-class ManualRunner:
+class ManualRunner(_EngineView):
     """Steps ticks by hand in the calling thread (tests, debugging).
 
     Same tick as :class:`LoopRunner` (same blocks, estimator, watchdog, statistics, safe stop
@@ -495,22 +501,6 @@ class ManualRunner:
         self.clock.enter_thread(period)
         self._engine.begin()
         self._dead: BaseException | None = None
-
-    @property
-    def state(self) -> ControlState:
-        return self._engine.state
-
-    @property
-    def stats(self) -> TickStats:
-        return self._engine.stats
-
-    @property
-    def watchdog(self) -> Watchdog:
-        return self._engine.watchdog
-
-    @property
-    def stopped_safely(self) -> bool:
-        return self._engine.stopped_safely
 
     @property
     def lateness(self) -> float:
