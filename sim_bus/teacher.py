@@ -63,11 +63,15 @@ class TaughtMP:
         The MP's true tool-position goal in the world (base) frame [m].
     hand : {"close", "open"} or None
         Hand command sent when the MP becomes active.
+    wait_hand : float, optional
+        The teacher leaves this MP only once the hand state (0 open .. 1 closed) is at least
+        this value: the human waits for the grasp before carrying.
     """
 
     label: str
     goal: Any
     hand: str | None = None
+    wait_hand: float | None = None
 
     def __post_init__(self) -> None:
         g = np.array(self.goal, dtype=float).reshape(3)
@@ -110,7 +114,8 @@ class TeachingScript:
         object.__setattr__(self, "start", s)
         lo, hi = self.switch_range
         if not 0.0 < lo <= hi < 1.0:
-            raise ConfigurationError(f"switch_range must satisfy 0 < lo <= hi < 1, got {self.switch_range}")
+            raise ConfigurationError(
+                f"switch_range must satisfy 0 < lo <= hi < 1, got {self.switch_range}")
         if self.goal_noise < 0 or self.start_noise < 0:
             raise ConfigurationError("noise levels must be >= 0")
 
@@ -124,11 +129,13 @@ class TeachingScript:
 
 
 def pick_place_script(place_a=(0.55, -0.25), place_b=(0.55, 0.25), *, goal_noise: float = 0.01,
-                      start=PICK_PLACE_START, switch_range=(0.60, 0.95)) -> TeachingScript:
+                      start=PICK_PLACE_START, start_noise: float = 0.01,
+                      switch_range=(0.60, 0.95)) -> TeachingScript:
     """The paper's first experiment, in three MPs, over the ``pick_place`` scene.
 
-    ``above_A`` (tool 0.40 m above place A, hand open) → ``grasp_A`` (down to 0.25 m; the hand
-    closes when the next MP starts) → ``carry_B`` (to 0.35 m above place B, hand closed). The
+    ``above_A`` (tool 0.40 m above place A, hand open) → ``grasp_A`` (down to 0.25 m, the hand
+    closes; the teacher leaves it once the hand is 90 % closed) → ``carry_B`` (to 0.35 m above
+    place B, hand closed). The
     tool frame is the palm; with position-only attractors the palm's orientation is free, so
     the closing hand is the key press of the paper's task, not a guaranteed grasp of the cube.
     """
@@ -136,10 +143,11 @@ def pick_place_script(place_a=(0.55, -0.25), place_b=(0.55, 0.25), *, goal_noise
     bx, by = place_b
     mps = (
         TaughtMP("above_A", (ax, ay, 0.40), hand="open"),
-        TaughtMP("grasp_A", (ax, ay, 0.25)),
-        TaughtMP("carry_B", (bx, by, 0.35), hand="close"),
+        TaughtMP("grasp_A", (ax, ay, 0.25), hand="close", wait_hand=0.9),
+        TaughtMP("carry_B", (bx, by, 0.35)),
     )
-    return TeachingScript(mps, start=start, goal_noise=goal_noise, switch_range=switch_range)
+    return TeachingScript(mps, start=start, goal_noise=goal_noise, start_noise=start_noise,
+                          switch_range=switch_range)
 
 
 @dataclass
@@ -153,6 +161,8 @@ class Recording:
     tool_position : ndarray, shape (n, 3)
         Forward kinematics of the measured joint angles [m].
     joint_angles : ndarray, shape (n, 7)
+    hand : ndarray, shape (n,)
+        Hand state, 0 open .. 1 closed (zeros without a hand probe).
     labels : list of str, length n
         Active MP per sample.
     goals : dict label -> ndarray, shape (3,)
@@ -166,6 +176,7 @@ class Recording:
     time: np.ndarray
     tool_position: np.ndarray
     joint_angles: np.ndarray
+    hand: np.ndarray
     labels: list[str]
     goals: dict[str, np.ndarray]
     switch_fractions: list[float] = field(default_factory=list)
@@ -208,6 +219,8 @@ class _TeacherBlock:
         self.buf_x = np.zeros((cap, 3))
         self.buf_q = np.zeros((cap, 7))
         self.buf_k = np.zeros(cap, dtype=np.intp)
+        self.buf_h = np.zeros(cap)
+        self.h = 0.0
         self.cap = cap
         self.x = np.zeros(3)
         self.recordings: list[Recording] = []
@@ -260,6 +273,7 @@ class _TeacherBlock:
             time=self.buf_t[:n].copy(),
             tool_position=self.buf_x[:n].copy(),
             joint_angles=self.buf_q[:n].copy(),
+            hand=self.buf_h[:n].copy(),
             labels=[labels[i] for i in self.buf_k[:n]],
             goals=self.goals,
             switch_fractions=self.fractions,
@@ -280,11 +294,14 @@ class _TeacherBlock:
                 reset(state)
 
     def update(self, state: Any) -> np.ndarray:
-        T = self.dyn.tool_pose(state.q, self.data) if self.data is not None else self.dyn.tool_pose(state.q)
+        dyn = self.dyn
+        T = dyn.tool_pose(state.q, self.data) if self.data is not None else dyn.tool_pose(state.q)
         x = self.x
         x[:] = T[:3, 3]
         t = state.t
         te = self.t
+        if te.hand_state is not None and state.tick % te.hand_every == 0:
+            self.h = float(te.hand_state())
         if self.phase == "return":
             out = self.home.update(state)
             if self.home.position_error < te.return_tolerance:
@@ -313,13 +330,16 @@ class _TeacherBlock:
             self.buf_x[i] = x
             self.buf_q[i] = state.q
             self.buf_k[i] = k
+            self.buf_h[i] = self.h
             self.n = i + 1
         self.tick_in_demo += 1
         err = float(np.linalg.norm(att.goal_position - x))
         last = k + 1 == len(self.mps)
         if not last:
             frac = 1.0 - err / self.e0
-            if frac >= self.switch_at or t - self.mp_t0 > te.mp_timeout:
+            wait = self.t.script.mps[k].wait_hand
+            hand_ok = wait is None or te.hand_state is None or self.h >= wait
+            if (frac >= self.switch_at and hand_ok) or t - self.mp_t0 > te.mp_timeout:
                 self.fractions.append(frac)
                 self._enter_mp(k + 1, t)
         else:
@@ -370,6 +390,11 @@ class ScriptedTeacher:
         Keyword arguments for every :class:`~wamctl.control.TaskSpaceAttractor`.
     on_tick : callable, optional
         ``on_tick(state)`` after every tick (progress, logging).
+    hand_state : callable, optional
+        ``() -> float``, the hand's closure 0 (open) .. 1 (closed); read from the control
+        thread every ``hand_every`` ticks (one GET P to the hand group) and recorded.
+    hand_every : int
+        Ticks between two hand reads.
     """
 
     def __init__(
@@ -392,6 +417,8 @@ class ScriptedTeacher:
         max_demo_seconds: float = 40.0,
         attractor_options: dict[str, Any] | None = None,
         on_tick: Callable[[Any], None] | None = None,
+        hand_state: Callable[[], float] | None = None,
+        hand_every: int = 25,
     ) -> None:
         if record_every < 1:
             raise ConfigurationError("record_every must be >= 1")
@@ -413,6 +440,8 @@ class ScriptedTeacher:
         self.max_demo_seconds = float(max_demo_seconds)
         self.attractor_options = dict(attractor_options or {})
         self.on_tick = on_tick
+        self.hand_state = hand_state
+        self.hand_every = max(1, int(hand_every))
         self.summary: dict[str, Any] = {}
 
     def record(self, n_demos: int) -> list[Recording]:

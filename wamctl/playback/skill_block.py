@@ -7,9 +7,11 @@ Each tick (all buffers preallocated; no scikit-learn call, no dictionary work)::
     mp    = runner.step(obs)            # the pre-compiled numpy fast path of the active node
     τ     = attractors[mp].update(state) # TaskSpaceAttractor to the MP's learned goal
 
-Observation channels the block can fill: ``"tool_position"`` (3, from forward kinematics)
-and ``"joint_angles"`` (n, ``state.q``); any other channel of the skill's layout is a
-:class:`~wamctl.errors.ConfigurationError` at construction, not a surprise in the loop.
+Observation channels the block can fill: ``"tool_position"`` (3, from forward kinematics),
+``"joint_angles"`` (n, ``state.q``) and ``"hand"`` (1, from ``hand_state()``, a callable read
+every ``hand_every`` ticks — one hand GET P — and held in between); any other channel of the
+skill's layout is a :class:`~wamctl.errors.ConfigurationError` at construction, not a surprise
+in the loop.
 
 Only position goals are learned, so each MP's attractor controls the tool position; an MP
 whose learned goal is not 3-dimensional is refused. A switch of the active MP is recorded
@@ -30,7 +32,7 @@ from wamctl.errors import ConfigurationError
 
 __all__ = ["SkillBlock", "Switch"]
 
-_FILLABLE = ("tool_position", "joint_angles")
+_FILLABLE = ("tool_position", "joint_angles", "hand")
 
 
 @dataclass(frozen=True)
@@ -62,6 +64,10 @@ class SkillBlock:
         Start node of the skill's runner (default: the skill's initial node).
     max_switches : int
         Capacity of the switch log.
+    hand_state : callable, optional
+        ``() -> float``: hand closure 0 (open) .. 1 (closed), for a skill observing ``"hand"``.
+    hand_every : int
+        Ticks between two ``hand_state()`` reads.
 
     Attributes
     ----------
@@ -83,6 +89,8 @@ class SkillBlock:
         on_switch: Callable[[Any, Any], None] | None = None,
         start_node: int | None = None,
         max_switches: int = 1000,
+        hand_state: Callable[[], float] | None = None,
+        hand_every: int = 25,
     ) -> None:
         layout = list(getattr(skill, "layout_", None) or [])
         if not layout:
@@ -95,7 +103,9 @@ class SkillBlock:
                 raise ConfigurationError(
                     f"the skill observes channel {ch!r}, which SkillBlock cannot build from the "
                     f"robot state (it fills {list(_FILLABLE)})")
-            want = 3 if ch == "tool_position" else n_q
+            if ch == "hand" and hand_state is None:
+                raise ConfigurationError("the skill observes 'hand': give hand_state")
+            want = {"tool_position": 3, "hand": 1}.get(ch, n_q)
             if w != want:
                 raise ConfigurationError(f"channel {ch!r} has width {w}, expected {want}")
             self._slices.append((ch, o, o + w))
@@ -104,6 +114,9 @@ class SkillBlock:
         self.dynamics = dynamics
         self.data = dynamics.new_data() if hasattr(dynamics, "new_data") else None
         self.obs = np.zeros(o)
+        self.hand_state = hand_state
+        self.hand_every = max(1, int(hand_every))
+        self.hand = np.zeros(1)
         self.tool_position = np.zeros(3)
         per_mp = attractor_options is not None and all(
             isinstance(v, Mapping) for v in attractor_options.values()) and bool(attractor_options)
@@ -112,8 +125,8 @@ class SkillBlock:
             goal = np.asarray(skill.goals_.get(lab, ()), dtype=float)
             if goal.shape != (3,):
                 raise ConfigurationError(
-                    f"MP {lab!r}: learned goal has shape {goal.shape}; SkillBlock runs tool-position "
-                    "goals (3,)")
+                    f"MP {lab!r}: learned goal has shape {goal.shape}; SkillBlock runs "
+                    "tool-position goals (3,)")
             opts = dict(attractor_options.get(lab, {}) if per_mp else (attractor_options or {}))
             self.attractors[lab] = TaskSpaceAttractor(dynamics, position=goal, **opts)
         self.runner = skill.runner(start_node)
@@ -148,14 +161,17 @@ class SkillBlock:
 
     def update(self, state: Any) -> np.ndarray:
         q = state.q
-        T = self.dynamics.tool_pose(q, self.data) if self.data is not None else self.dynamics.tool_pose(q)
+        dyn = self.dynamics
+        T = dyn.tool_pose(q, self.data) if self.data is not None else dyn.tool_pose(q)
         x = self.tool_position
         x[0] = T[0, 3]
         x[1] = T[1, 3]
         x[2] = T[2, 3]
+        if self.hand_state is not None and state.tick % self.hand_every == 0:
+            self.hand[0] = self.hand_state()
         obs = self.obs
         for ch, lo, hi in self._slices:
-            obs[lo:hi] = x if ch == "tool_position" else q
+            obs[lo:hi] = x if ch == "tool_position" else (self.hand if ch == "hand" else q)
         mp = self.runner.step(obs)
         if mp != self.active_mp:
             self.active_mp = mp
