@@ -418,3 +418,32 @@ def test_lost_mode_reply_is_not_activation():
     r2 = ManualRunner(no_poll, [])
     r2.step(1)
     assert r2.state.armed  # nobody polls: powered as far as the loop can tell
+
+
+def test_inline_reader_is_taken_before_the_clock_starts():
+    """Taking the bus from the reader thread may wait one poll interval (50 ms): that wait
+    must come before the first deadline, or the first ticks are late and trip the watchdog
+    (seen as "25 late ticks in a row" in real time before this was fixed)."""
+    import can
+
+    from wamctl.bus import Dispatcher
+    from wamctl.control import LockstepClock, LoopRunner
+    from wamctl.control.testing import FakeArm
+
+    bus = can.Bus(interface="virtual", channel="inline-before-clock", receive_own_messages=False)
+    dispatcher = Dispatcher(bus, poll=0.2)
+    arm = FakeArm()
+    arm.dispatcher = dispatcher
+    seen = {}
+
+    class RecordingClock(LockstepClock):
+        def enter_thread(self, period):
+            seen["inline_owner_at_start"] = dispatcher._inline_owner
+            return super().enter_thread(period)
+
+    runner = LoopRunner(arm, [], RecordingClock(), require_active=False)
+    runner.run(ticks=3)
+    assert seen["inline_owner_at_start"] is not None
+    assert dispatcher._inline_owner is None  # given back after the run
+    dispatcher.close()
+    bus.shutdown()

@@ -420,23 +420,31 @@ class LoopRunner(_EngineView):
         stop = self._stop
         on_tick = self.on_tick
         max_ticks = self._max_ticks
+        reader: contextlib.AbstractContextManager[Any] = contextlib.nullcontext()
+        dispatcher = getattr(eng.robot, "dispatcher", None) if self.inline_reader else None
+        if dispatcher is not None and hasattr(dispatcher, "inline"):
+            # The control thread reads the bus itself: no hand-off from the reader thread.
+            # Taken before the clock starts: taking it waits for the reader thread's current
+            # receive to time out (up to its poll interval), which must not be a late tick.
+            reader = dispatcher.inline()
+        try:
+            reader.__enter__()
+        except BaseException as exc:
+            self._error = exc
+            self._started.set()
+            return
         cpu0 = time.thread_time()
         wall0 = time.perf_counter()
         try:
             self.granted = clock.enter_thread(eng.period)
         except BaseException as exc:
+            reader.__exit__(None, None, None)
             self._error = exc
             self._started.set()
             return
         self._started.set()
-        reader = contextlib.nullcontext()
-        dispatcher = getattr(eng.robot, "dispatcher", None) if self.inline_reader else None
-        if dispatcher is not None and hasattr(dispatcher, "inline"):
-            # the control thread reads the bus itself: no hand-off from the reader thread
-            reader = dispatcher.inline()
         try:
             try:
-                reader.__enter__()
                 tick = eng.tick
                 while not stop.is_set():
                     deadline, wake, skipped = clock.wait()
