@@ -148,8 +148,15 @@ class DirectBus(can.BusABC):
             rx = bus is not self
             bus._deliver_many(
                 [
-                    Message(timestamp=ts, arbitration_id=aid, is_extended_id=False, data=data,
-                            channel=chan, is_rx=rx, check=False)
+                    Message(
+                        timestamp=ts,
+                        arbitration_id=aid,
+                        is_extended_id=False,
+                        data=data,
+                        channel=chan,
+                        is_rx=rx,
+                        check=False,
+                    )
                     for aid, data in frames
                 ]
             )

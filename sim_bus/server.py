@@ -185,7 +185,6 @@ class SimServer:
         self._threads: list[threading.Thread] = []
         self._started = False
         self._delayed: DelayedSender | None = None
-        self._fast_virtual = False
         self._direct = False
 
         if world is None:
@@ -278,7 +277,6 @@ class SimServer:
         if self._bus is None:
             assert self._bus_spec is not None
             self._bus = open_bus(self._bus_spec)
-        self._fast_virtual = _is_plain_virtual(self._bus)
         self._direct = isinstance(self._bus, DirectBus)
         self._stop.clear()
         self._threads = []
@@ -636,14 +634,6 @@ class SimServer:
                     self.stats["send_errors"] += 1
                     log.warning("sim: send failed: %s", exc)
             return
-        if self._fast_virtual and not delayed:
-            try:
-                self._virtual_send_batch(frames)
-            except Exception as exc:
-                if not self._stop.is_set():
-                    self.stats["send_errors"] += 1
-                    log.warning("sim: send failed: %s", exc)
-            return
         for aid, data in frames:
             msg = can.Message(arbitration_id=aid, data=data, is_extended_id=False, check=False)
             if delayed:
@@ -659,86 +649,12 @@ class SimServer:
         if bus is None:
             return
         try:
-            if self._fast_virtual and not msg.is_error_frame:
-                self._virtual_send(bus, msg)
-            else:
-                bus.send(msg, timeout=0.1)
+            bus.send(msg, timeout=0.1)
             self.stats["frames_out"] += 1
         except Exception as exc:
             if not self._stop.is_set():
                 self.stats["send_errors"] += 1
                 log.warning("sim: send of %#05x failed: %s", msg.arbitration_id, exc)
-
-    @staticmethod
-    def _virtual_send(bus: Any, msg: can.Message) -> None:
-        """python-can ``virtual`` send without its per-receiver ``deepcopy`` (6-7 µs each).
-
-        Same semantics as :meth:`can.interfaces.virtual.VirtualBus.send` (python-can 4.6):
-        every other bus on the channel gets its own :class:`can.Message`, stamped now. Used
-        only when the bus is a VirtualBus with the expected internals (checked at start).
-        """
-        if not bus._open:
-            raise can.CanOperationError("Cannot operate on a closed bus")
-        ts = time.time()
-        own = bus.queue
-        aid, data, chan = msg.arbitration_id, msg.data, bus.channel_id
-        for q in bus.channel:
-            if q is own:
-                continue
-            q.put(
-                can.Message(
-                    timestamp=ts,
-                    arbitration_id=aid,
-                    is_extended_id=False,
-                    data=data,
-                    channel=chan,
-                    is_rx=True,
-                    check=False,
-                ),
-                block=True,
-                timeout=0.1,
-            )
-
-    def _virtual_send_batch(self, frames: list[Frame]) -> None:
-        """Deliver a batch of puck frames to every other bus on a virtual channel at once.
-
-        One lock round and one wake-up per receiver instead of one per frame (the seven
-        position replies of a tick arrive together, as they would on a real bus within
-        ~0.5 ms). Unbounded receive queues only (python-can's default); otherwise per frame.
-        """
-        bus = self._bus
-        if bus is None:
-            return
-        if not bus._open:
-            raise can.CanOperationError("Cannot operate on a closed bus")
-        ts = time.time()
-        own = bus.queue
-        chan = bus.channel_id
-        Message = can.Message
-        for q in bus.channel:
-            if q is own:
-                continue
-            msgs = [
-                Message(
-                    timestamp=ts,
-                    arbitration_id=aid,
-                    is_extended_id=False,
-                    data=data,
-                    channel=chan,
-                    is_rx=True,
-                    check=False,
-                )
-                for aid, data in frames
-            ]
-            if q.maxsize > 0:
-                for m in msgs:
-                    q.put(m, block=True, timeout=0.1)
-                continue
-            with q.mutex:
-                q.queue.extend(msgs)
-                q.unfinished_tasks += len(msgs)
-                q.not_empty.notify()
-        self.stats["frames_out"] += len(frames)
 
     def _unstick(self, pid: int) -> None:
         p = self.pucks.get(pid)
@@ -757,19 +673,6 @@ class SimServer:
             p.values.get("MODE", MotorMode.IDLE) if p.powered else MotorMode.IDLE
             for p in self.arm_pucks
         ]
-
-
-def _is_plain_virtual(bus: can.BusABC) -> bool:
-    """Whether ``bus`` is python-can's VirtualBus with the internals the fast send relies on."""
-    try:
-        from can.interfaces.virtual import VirtualBus
-    except ImportError:  # pragma: no cover
-        return False
-    return (
-        type(bus) is VirtualBus
-        and not bus.receive_own_messages
-        and all(hasattr(bus, a) for a in ("queue", "channel", "channel_id", "_open"))
-    )
 
 
 class RemoteBridge:
@@ -791,9 +694,13 @@ class RemoteBridge:
         Must be a loopback address.
     """
 
-    def __init__(self, channel: str, port: int = 0, host: str = "127.0.0.1", *, interface: str = "virtual"):
+    def __init__(
+        self, channel: str, port: int = 0, host: str = "127.0.0.1", *, interface: str = "virtual"
+    ):
         if interface not in ("virtual", "wamsim"):
-            raise ValueError(f"the remote bridge serves a virtual or wamsim channel, not {interface!r}")
+            raise ValueError(
+                f"the remote bridge serves a virtual or wamsim channel, not {interface!r}"
+            )
         if host not in ("127.0.0.1", "localhost", "::1"):
             raise ValueError(f"the remote bridge only binds loopback addresses, got {host!r}")
         from can_remote import RemoteServer

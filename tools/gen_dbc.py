@@ -30,8 +30,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from wamctl.puck.ids import ARM_IDS, FT_ID, HAND_IDS, SAFETY_ID, Group, can_id  # noqa: E402
-from wamctl.puck.properties import FT_TABLE, MOTOR_TABLE, SAFETY_TABLE, PropertyTable  # noqa: E402
+from wamctl.puck.ids import ARM_IDS, FT_ID, HAND_IDS, SAFETY_ID, Group, can_id
+from wamctl.puck.properties import FT_TABLE, MOTOR_TABLE, SAFETY_TABLE, PropertyTable
 
 NODE_NAMES = {
     0: "HOST",
@@ -45,23 +45,35 @@ NODE_NAMES = {
 }
 
 
-def _signal(name: str, start: int, length: int, *, big_endian: bool, signed: bool = True,
-            factor: float = 1, unit: str = "", mux: str = "", receivers: str = "HOST") -> str:
+def _signal(
+    name: str,
+    start: int,
+    length: int,
+    *,
+    big_endian: bool,
+    signed: bool = True,
+    factor: float = 1,
+    unit: str = "",
+    mux: str = "",
+    receivers: str = "HOST",
+) -> str:
     order = "0" if big_endian else "1"
     sign = "-" if signed else "+"
     lo = -(1 << (length - 1)) * factor if signed else 0
     hi = ((1 << (length - 1)) - 1) * factor if signed else ((1 << length) - 1) * factor
     mux_part = f" {mux}" if mux else ""
     return (
-        f' SG_ {name}{mux_part} : {start}|{length}@{order}{sign} ({factor:g},0) '
+        f" SG_ {name}{mux_part} : {start}|{length}@{order}{sign} ({factor:g},0) "
         f'[{lo:g}|{hi:g}] "{unit}" {receivers}'
     )
 
 
 def _torque_message(group: int, receivers: list[int]) -> list[str]:
     cid = can_id(0, group, group=True)
-    rx = ",".join(NODE_NAMES[r] for r in receivers) + f",{NODE_NAMES[SAFETY_ID]}" if group in (1, 2) else ",".join(
-        NODE_NAMES[r] for r in receivers
+    rx = (
+        ",".join(NODE_NAMES[r] for r in receivers) + f",{NODE_NAMES[SAFETY_ID]}"
+        if group in (1, 2)
+        else ",".join(NODE_NAMES[r] for r in receivers)
     )
     lines = [f"BO_ {cid} PACKED_TORQUE_G{group}: 8 HOST"]
     lines.append(_signal("HEADER", 0, 8, big_endian=False, signed=False, receivers=rx))
@@ -89,9 +101,7 @@ def _reply_message(puck: int, table: PropertyTable) -> list[str]:
     lines = [f"BO_ {cid} REPLY_P{puck}: 6 {NODE_NAMES[puck]}"]
     lines.append(_signal("PROP", 0, 8, big_endian=False, signed=False, mux="M"))
     for prop in table:
-        lines.append(
-            _signal(prop.name, 16, prop.width, big_endian=False, mux=f"m{0x80 | prop.id}")
-        )
+        lines.append(_signal(prop.name, 16, prop.width, big_endian=False, mux=f"m{0x80 | prop.id}"))
     return lines
 
 

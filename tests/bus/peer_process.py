@@ -29,10 +29,22 @@ def main() -> None:
             continue
         if msg.arbitration_id == 0x404 and bytes(msg.data) == b"\x30":
             for i in range(1, 8):
-                bus.send(can.Message(arbitration_id=can_id(i, 3, group=True), data=codec.encode_position(100 * i), is_extended_id=False))
+                bus.send(
+                    can.Message(
+                        arbitration_id=can_id(i, 3, group=True),
+                        data=codec.encode_position(100 * i),
+                        is_extended_id=False,
+                    )
+                )
         elif msg.arbitration_id < 0x20 and bytes(msg.data) == b"\x05":
             n = msg.arbitration_id
-            bus.send(can.Message(arbitration_id=can_id(n, 6, group=True), data=codec.encode_reply(5, 2), is_extended_id=False))
+            bus.send(
+                can.Message(
+                    arbitration_id=can_id(n, 6, group=True),
+                    data=codec.encode_reply(5, 2),
+                    is_extended_id=False,
+                )
+            )
 
 
 if __name__ == "__main__":

@@ -14,7 +14,9 @@ from wamctl.puck.ids import can_id
 ARM = [(i, 3) for i in range(1, 8)]
 
 
-def positions_responder(bus: can.BusABC, stop: threading.Event, skip: int | None = None) -> threading.Thread:
+def positions_responder(
+    bus: can.BusABC, stop: threading.Event, skip: int | None = None
+) -> threading.Thread:
     def run():
         while not stop.is_set():
             msg = bus.recv(0.05)
@@ -23,10 +25,22 @@ def positions_responder(bus: can.BusABC, stop: threading.Event, skip: int | None
             if msg.arbitration_id == 0x404 and bytes(msg.data) == b"\x30":
                 for i in reversed(range(1, 8)):  # arrival order must not matter
                     if i != skip:
-                        bus.send(can.Message(arbitration_id=can_id(i, 3, group=True), data=codec.encode_position(-i), is_extended_id=False))
+                        bus.send(
+                            can.Message(
+                                arbitration_id=can_id(i, 3, group=True),
+                                data=codec.encode_position(-i),
+                                is_extended_id=False,
+                            )
+                        )
             elif msg.arbitration_id < 0x20 and len(msg.data) == 1:
                 n, prop = msg.arbitration_id, msg.data[0]
-                bus.send(can.Message(arbitration_id=can_id(n, 6, group=True), data=codec.encode_reply(prop, n * 10), is_extended_id=False))
+                bus.send(
+                    can.Message(
+                        arbitration_id=can_id(n, 6, group=True),
+                        data=codec.encode_reply(prop, n * 10),
+                        is_extended_id=False,
+                    )
+                )
 
     t = threading.Thread(target=run, daemon=True)
     t.start()
@@ -50,7 +64,9 @@ def test_group_request_collects_seven_replies_by_source(pair):
     with Dispatcher(host) as d:
         for _ in range(50):
             replies = d.request(codec.make_get_positions(), ARM, timeout=0.5)
-            assert {k: codec.decode_position(v.data) for k, v in replies.items()} == {(i, 3): -i for i in range(1, 8)}
+            assert {k: codec.decode_position(v.data) for k, v in replies.items()} == {
+                (i, 3): -i for i in range(1, 8)
+            }
         assert d.stats()["unsolicited"] == 0
 
 
@@ -85,8 +101,12 @@ def test_unsolicited_frames_are_counted_not_queued(pair):
     host, peer, stop = pair
     with Dispatcher(host) as d:
         for _ in range(1000):
-            peer.send(can.Message(arbitration_id=0x540, data=b"\x01", is_extended_id=False))  # safety broadcast
-        peer.send(can.Message(arbitration_id=0x123, data=b"", is_extended_id=False))  # to a node id: not from a puck
+            peer.send(
+                can.Message(arbitration_id=0x540, data=b"\x01", is_extended_id=False)
+            )  # safety broadcast
+        peer.send(
+            can.Message(arbitration_id=0x123, data=b"", is_extended_id=False)
+        )  # to a node id: not from a puck
         deadline = time.monotonic() + 2
         while d.frames_received < 1001 and time.monotonic() < deadline:
             time.sleep(0.01)
@@ -100,7 +120,13 @@ def test_late_reply_does_not_leak_into_the_next_request(pair):
     with Dispatcher(host) as d:
         with pytest.raises(PuckTimeoutError):
             d.request(codec.make_get(3, 5), [(3, 6)], timeout=0.01)
-        peer.send(can.Message(arbitration_id=can_id(3, 6, group=True), data=codec.encode_reply(5, 1), is_extended_id=False))
+        peer.send(
+            can.Message(
+                arbitration_id=can_id(3, 6, group=True),
+                data=codec.encode_reply(5, 1),
+                is_extended_id=False,
+            )
+        )
         time.sleep(0.05)
         assert d.unsolicited[(3, 6)] == 1
 
@@ -122,7 +148,11 @@ def test_error_frames_become_typed_events_and_bus_off_blocks_sends(pair):
         while d.bus_off and time.monotonic() < deadline:
             time.sleep(0.005)
         d.send(codec.make_get(1, 5))
-        assert [e.kind for e in seen] == [BusEventKind.ERROR_PASSIVE, BusEventKind.BUS_OFF, BusEventKind.RESTARTED]
+        assert [e.kind for e in seen] == [
+            BusEventKind.ERROR_PASSIVE,
+            BusEventKind.BUS_OFF,
+            BusEventKind.RESTARTED,
+        ]
 
 
 class _DyingBus(can.BusABC):
@@ -183,7 +213,15 @@ def test_closed_dispatcher_refuses_calls(pair):
 
 @pytest.mark.parametrize(
     "spec",
-    ["", "virtual", "nope:x", "virtual:", "remote:http://127.0.0.1:1/", "remote:ws://10.0.0.1:5000/", "remote:ws://127.0.0.1/"],
+    [
+        "",
+        "virtual",
+        "nope:x",
+        "virtual:",
+        "remote:http://127.0.0.1:1/",
+        "remote:ws://10.0.0.1:5000/",
+        "remote:ws://127.0.0.1/",
+    ],
 )
 def test_bad_bus_specs_are_configuration_errors(spec):
     with pytest.raises(ConfigurationError):
@@ -210,8 +248,15 @@ def test_second_process_over_python_can_remote(remote_peer):
     with Dispatcher(bus, own_bus=True) as d:
         for _ in range(20):
             replies = d.request(codec.make_get_positions(), ARM, timeout=1.0)
-            assert {k[0]: codec.decode_position(v.data) for k, v in replies.items()} == {i: 100 * i for i in range(1, 8)}
-        assert codec.decode_reply(d.request(codec.make_get(4, 5), [(4, 6)], timeout=1.0)[(4, 6)].data, 5) == 2
+            assert {k[0]: codec.decode_position(v.data) for k, v in replies.items()} == {
+                i: 100 * i for i in range(1, 8)
+            }
+        assert (
+            codec.decode_reply(
+                d.request(codec.make_get(4, 5), [(4, 6)], timeout=1.0)[(4, 6)].data, 5
+            )
+            == 2
+        )
 
 
 @pytest.mark.remote
@@ -238,7 +283,9 @@ def test_inline_reader_serves_its_own_waits_and_other_threads(pair):
 
         def other_thread():
             # while the inline thread owns the bus, this thread's reply is routed by its pumps
-            other["value"] = codec.decode_reply(d.request(codec.make_get(4, 5), [(4, 6)], timeout=2.0)[(4, 6)].data, 5)
+            other["value"] = codec.decode_reply(
+                d.request(codec.make_get(4, 5), [(4, 6)], timeout=2.0)[(4, 6)].data, 5
+            )
 
         with d.inline():
             t = threading.Thread(target=other_thread)

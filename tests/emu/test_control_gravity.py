@@ -8,6 +8,7 @@ import json
 import numpy as np
 import pytest
 
+from wamctl.bus import Dispatcher, open_bus
 from wamctl.control import (
     GravityCompensation,
     JointHold,
@@ -16,7 +17,6 @@ from wamctl.control import (
     ToolDrift,
 )
 from wamctl.control.apps import arm_estimator, arm_torque_limits, run_gravity_compensation
-from wamctl.bus import Dispatcher, open_bus
 from wamctl.models import config as C
 from wamctl.robot import connect
 

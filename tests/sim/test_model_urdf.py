@@ -10,7 +10,8 @@ import pinocchio as pin
 import pytest
 
 from wamctl.dynamics import WamDynamics
-from wamctl.models import _generate_urdf, config as C, urdf_path
+from wamctl.models import _generate_urdf, urdf_path
+from wamctl.models import config as C
 
 
 def dh_fk(q: np.ndarray) -> np.ndarray:

@@ -122,7 +122,7 @@ def test_thread_ownership():
 def _catch(f):
     try:
         f()
-    except Exception as e:  # noqa: BLE001
+    except Exception as e:
         return e
     return None
 

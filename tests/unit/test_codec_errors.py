@@ -36,7 +36,9 @@ def test_position_bad_dlc(n):
 
 def test_torque_bad_header_and_length():
     with pytest.raises(ProtocolError, match="0xAA"):
-        codec.unpack_torques(bytes.fromhex("FB 00 00 00 00 00 00 00"))  # libbarrett's hand bug, spec §6.7
+        codec.unpack_torques(
+            bytes.fromhex("FB 00 00 00 00 00 00 00")
+        )  # libbarrett's hand bug, spec §6.7
     with pytest.raises(ProtocolError, match="DLC"):
         codec.unpack_torques(bytes.fromhex("AA 00"))
     with pytest.raises(ProtocolError, match="at most 4"):

@@ -24,7 +24,14 @@ def h(s: str) -> bytes:
         (10, False, 48, 8100, 0x00A, "B0 00 A4 1F 00 00"),  # setTorqueLimit(3.0): TL2
         (10, False, 47, 7290, 0x00A, "AF 00 7A 1C 00 00"),  # TL1
         (8, False, 54, 0, 0x008, "B6 00 00 00 00 00"),  # F/T tare
-        (11, True, 106, 2, 0x40B, "EA 00 02 00 00 00"),  # TACT := FULL (to group 11 only as an id check)
+        (
+            11,
+            True,
+            106,
+            2,
+            0x40B,
+            "EA 00 02 00 00 00",
+        ),  # TACT := FULL (to group 11 only as an id check)
     ],
 )
 def test_set_frames_match_spec_examples(dst, group, prop, value, expected_id, expected):
@@ -71,7 +78,22 @@ def test_standard_replies_decode(puck, data, prop, value):
 
 
 def test_reply_ids_are_group_six():
-    expected = [0x426, 0x446, 0x466, 0x486, 0x4A6, 0x4C6, 0x4E6, 0x506, 0x526, 0x546, 0x566, 0x586, 0x5A6, 0x5C6]
+    expected = [
+        0x426,
+        0x446,
+        0x466,
+        0x486,
+        0x4A6,
+        0x4C6,
+        0x4E6,
+        0x506,
+        0x526,
+        0x546,
+        0x566,
+        0x586,
+        0x5A6,
+        0x5C6,
+    ]
     assert [can_id(n, 6, group=True) for n in range(1, 15)] == expected
 
 
@@ -112,7 +134,9 @@ def test_position_flag_bits_are_masked():
 
 def test_position_ids_after_zeroing_example():
     # spec §5.6: replies after defining the home pose
-    assert [codec.decode_position(h(x)) for x in ("80 00 00", "BF 70 1F", "80 8F E0", "BF 70 88")] == [
+    assert [
+        codec.decode_position(h(x)) for x in ("80 00 00", "BF 70 1F", "80 8F E0", "BF 70 88")
+    ] == [
         0,
         -36833,
         36832,
@@ -144,7 +168,12 @@ def test_packed_torques_spec_5_5_worked_example():
 
 
 def test_torque_saturation_then_floor():
-    assert codec.unpack_torques(codec.pack_torques((1e9, -1e9, 8191.9, -8191.5))) == (8191, -8191, 8191, -8191)
+    assert codec.unpack_torques(codec.pack_torques((1e9, -1e9, 8191.9, -8191.5))) == (
+        8191,
+        -8191,
+        8191,
+        -8191,
+    )
     assert codec.unpack_torques(codec.pack_torques((0.5, -0.5, 2.999, -2.001))) == (0, -1, 2, -3)
 
 
@@ -160,7 +189,9 @@ def test_ft_frames():
     t = codec.decode_ft_torque(h("9A 01 CD FC 00 08"))
     assert t == pytest.approx((0.1, -0.2, 0.5), abs=1 / 4096)
     assert codec.decode_ft_force(h("00 01 00 FE 00 0A 55")) == (1.0, -2.0, 10.0)  # 7th byte ignored
-    assert codec.decode_ft_accel(codec.encode_ft_accel((1.0, 0.0, -9.81))) == pytest.approx((1.0, 0.0, -9.81), abs=1e-3)
+    assert codec.decode_ft_accel(codec.encode_ft_accel((1.0, 0.0, -9.81))) == pytest.approx(
+        (1.0, 0.0, -9.81), abs=1e-3
+    )
 
 
 def test_tactile_full_round_trip():

@@ -42,7 +42,10 @@ def test_torque_round_trip(values):
 def test_torque_saturates_then_floors(values):
     import math
 
-    expected = tuple(max(-8191, min(8191, math.floor(v))) if abs(v) < 8191 else (8191 if v > 0 else -8191) for v in values)
+    expected = tuple(
+        max(-8191, min(8191, math.floor(v))) if abs(v) < 8191 else (8191 if v > 0 else -8191)
+        for v in values
+    )
     assert codec.unpack_torques(codec.pack_torques(values)) == expected
 
 

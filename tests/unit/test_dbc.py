@@ -38,15 +38,47 @@ def capture(path: Path, rng: np.random.Generator) -> list[can.Message]:
         frames.append(codec.make_packed_torques(1, torques[:4]))
         frames.append(codec.make_packed_torques(2, torques[4:]))
         for puck in range(1, 8):
-            frames.append(can.Message(arbitration_id=can_id(puck, 3, group=True), data=codec.encode_position(int(rng.integers(-(1 << 21), 1 << 21))), is_extended_id=False))
+            frames.append(
+                can.Message(
+                    arbitration_id=can_id(puck, 3, group=True),
+                    data=codec.encode_position(int(rng.integers(-(1 << 21), 1 << 21))),
+                    is_extended_id=False,
+                )
+            )
         hand = int(rng.integers(11, 15))
-        frames.append(can.Message(arbitration_id=can_id(hand, 3, group=True), data=codec.encode_position(int(rng.integers(0, 200000)), int(rng.integers(0, 5000))), is_extended_id=False))
+        frames.append(
+            can.Message(
+                arbitration_id=can_id(hand, 3, group=True),
+                data=codec.encode_position(
+                    int(rng.integers(0, 200000)), int(rng.integers(0, 5000))
+                ),
+                is_extended_id=False,
+            )
+        )
         prop = MOTOR_TABLE.properties[int(rng.integers(len(MOTOR_TABLE)))]
         lo, hi = (-(1 << 15), 1 << 15) if prop.width == 16 else (-(1 << 31), 1 << 31)
-        frames.append(can.Message(arbitration_id=can_id(int(rng.integers(1, 8)), 6, group=True), data=codec.encode_reply(prop.id, int(rng.integers(lo, hi)), width=prop.width), is_extended_id=False))
+        frames.append(
+            can.Message(
+                arbitration_id=can_id(int(rng.integers(1, 8)), 6, group=True),
+                data=codec.encode_reply(prop.id, int(rng.integers(lo, hi)), width=prop.width),
+                is_extended_id=False,
+            )
+        )
         sprop = SAFETY_TABLE["PEN"] if rng.random() < 0.5 else SAFETY_TABLE["MODE"]
-        frames.append(can.Message(arbitration_id=can_id(10, 6, group=True), data=codec.encode_reply(sprop.id, int(rng.integers(0, 3)), width=sprop.width), is_extended_id=False))
-        frames.append(can.Message(arbitration_id=can_id(8, 10, group=True), data=codec.encode_ft_force([float(x) for x in rng.uniform(-100, 100, 3)]), is_extended_id=False))
+        frames.append(
+            can.Message(
+                arbitration_id=can_id(10, 6, group=True),
+                data=codec.encode_reply(sprop.id, int(rng.integers(0, 3)), width=sprop.width),
+                is_extended_id=False,
+            )
+        )
+        frames.append(
+            can.Message(
+                arbitration_id=can_id(8, 10, group=True),
+                data=codec.encode_ft_force([float(x) for x in rng.uniform(-100, 100, 3)]),
+                is_extended_id=False,
+            )
+        )
     with can.CanutilsLogWriter(str(path), channel="wamcan0") as writer:
         for i, f in enumerate(frames):
             f.timestamp = t + i * 1e-5
@@ -62,7 +94,9 @@ def test_dbc_decodes_candump_capture_like_the_codec(tmp_path, db):
     checked = 0
     for msg in read:
         data = bytes(msg.data)
-        decoded = db.decode_message(msg.arbitration_id, data, allow_truncated=True, decode_choices=False)
+        decoded = db.decode_message(
+            msg.arbitration_id, data, allow_truncated=True, decode_choices=False
+        )
         src, dst, group = split_id(msg.arbitration_id)
         if src == 0:  # packed torques
             assert tuple(decoded[f"T{i}"] for i in range(1, 5)) == codec.unpack_torques(data)

@@ -19,18 +19,53 @@ from wamctl.puck.properties import (
 
 def test_universal_ids_are_the_same_everywhere():
     for table in (MONITOR_TABLE, MOTOR_TABLE, SAFETY_TABLE, FT_TABLE):
-        for name, pid in (("VERS", 0), ("ROLE", 1), ("SN", 2), ("ID", 3), ("ERROR", 4), ("STAT", 5), ("ADDR", 6), ("VALUE", 7)):
+        for name, pid in (
+            ("VERS", 0),
+            ("ROLE", 1),
+            ("SN", 2),
+            ("ID", 3),
+            ("ERROR", 4),
+            ("STAT", 5),
+            ("ADDR", 6),
+            ("VALUE", 7),
+        ):
             assert table.id(name) == pid
 
 
 @pytest.mark.parametrize(
     ("name", "pid", "width"),
     [
-        ("MODE", 8, 16), ("SG", 25, 16), ("CMD", 29, 16), ("T", 42, 16), ("TORQ", 42, 16), ("MT", 43, 16),
-        ("P", 48, 32), ("AP", 48, 32), ("DP", 50, 32), ("E", 52, 32), ("OT", 54, 32), ("CT", 56, 32), ("M", 58, 32),
-        ("MECH", 66, 32), ("CTS", 68, 32), ("PIDX", 70, 16), ("HSG", 71, 16), ("IOFF", 74, 32), ("HOLD", 77, 16),
-        ("TSTOP", 78, 16), ("JIDX", 85, 16), ("IPNM", 86, 16), ("HALLH", 88, 32), ("POLES", 90, 16), ("EN", 94, 32),
-        ("JP", 96, 32), ("JOFST", 98, 32), ("TACT", 106, 16), ("IHIT", 108, 16), ("TENSION", 17, 16), ("B", 16, 16),
+        ("MODE", 8, 16),
+        ("SG", 25, 16),
+        ("CMD", 29, 16),
+        ("T", 42, 16),
+        ("TORQ", 42, 16),
+        ("MT", 43, 16),
+        ("P", 48, 32),
+        ("AP", 48, 32),
+        ("DP", 50, 32),
+        ("E", 52, 32),
+        ("OT", 54, 32),
+        ("CT", 56, 32),
+        ("M", 58, 32),
+        ("MECH", 66, 32),
+        ("CTS", 68, 32),
+        ("PIDX", 70, 16),
+        ("HSG", 71, 16),
+        ("IOFF", 74, 32),
+        ("HOLD", 77, 16),
+        ("TSTOP", 78, 16),
+        ("JIDX", 85, 16),
+        ("IPNM", 86, 16),
+        ("HALLH", 88, 32),
+        ("POLES", 90, 16),
+        ("EN", 94, 32),
+        ("JP", 96, 32),
+        ("JOFST", 98, 32),
+        ("TACT", 106, 16),
+        ("IHIT", 108, 16),
+        ("TENSION", 17, 16),
+        ("B", 16, 16),
     ],
 )
 def test_motor_table(name, pid, width):
@@ -46,22 +81,42 @@ def test_upper_halves_are_not_addressable():
 
 @pytest.mark.parametrize(
     ("name", "pid", "width"),
-    [("MODE", 8, 16), ("ZERO", 42, 16), ("PEN", 43, 32), ("VL1", 45, 16), ("VL2", 46, 16), ("TL1", 47, 16),
-     ("TL2", 48, 16), ("IFAULT", 55, 16), ("VNOM", 56, 16), ("DEF", 32, 16), ("LOAD", 31, 16)],
+    [
+        ("MODE", 8, 16),
+        ("ZERO", 42, 16),
+        ("PEN", 43, 32),
+        ("VL1", 45, 16),
+        ("VL2", 46, 16),
+        ("TL1", 47, 16),
+        ("TL2", 48, 16),
+        ("IFAULT", 55, 16),
+        ("VNOM", 56, 16),
+        ("DEF", 32, 16),
+        ("LOAD", 31, 16),
+    ],
 )
 def test_safety_table(name, pid, width):
     assert (SAFETY_TABLE[name].id, SAFETY_TABLE[name].width) == (pid, width)
 
 
 def test_monitor_table_moves_lock_save_load():
-    assert (MONITOR_TABLE.id("LOCK"), MONITOR_TABLE.id("SAVE"), MONITOR_TABLE.id("LOAD")) == (8, 9, 10)
+    assert (MONITOR_TABLE.id("LOCK"), MONITOR_TABLE.id("SAVE"), MONITOR_TABLE.id("LOAD")) == (
+        8,
+        9,
+        10,
+    )
     assert (MOTOR_TABLE.id("LOCK"), MOTOR_TABLE.id("SAVE"), MOTOR_TABLE.id("LOAD")) == (13, 30, 31)
     with pytest.raises(UnsupportedPropertyError, match="monitor"):
         MONITOR_TABLE["P"]
 
 
 def test_ft_table():
-    assert FT_TABLE.id("FT") == 54 and FT_TABLE.id("A") == 64 and FT_TABLE.id("SG1") == 42 and FT_TABLE.id("FZ") == 50
+    assert (
+        FT_TABLE.id("FT") == 54
+        and FT_TABLE.id("A") == 64
+        and FT_TABLE.id("SG1") == 42
+        and FT_TABLE.id("FZ") == 50
+    )
 
 
 @pytest.mark.parametrize(

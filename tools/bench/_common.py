@@ -9,7 +9,9 @@ from importlib import metadata
 from typing import Any
 
 
-def target(value: float, limit: float, *, higher_is_better: bool = False, unit: str = "") -> dict[str, Any]:
+def target(
+    value: float, limit: float, *, higher_is_better: bool = False, unit: str = ""
+) -> dict[str, Any]:
     """One target field: ``{"value", "target", "ok"}`` (plus the unit and direction)."""
     ok = value >= limit if higher_is_better else value <= limit
     out: dict[str, Any] = {"value": round(float(value), 6), "target": limit, "ok": bool(ok)}
@@ -22,7 +24,15 @@ def target(value: float, limit: float, *, higher_is_better: bool = False, unit: 
 def conditions(**settings: Any) -> dict[str, Any]:
     """Machine, versions and the run's settings."""
     versions = {}
-    for pkg in ("numpy", "python-can", "python-can-remote", "mujoco", "pin", "scikit-learn", "scipy"):
+    for pkg in (
+        "numpy",
+        "python-can",
+        "python-can-remote",
+        "mujoco",
+        "pin",
+        "scikit-learn",
+        "scipy",
+    ):
         try:
             versions[pkg] = metadata.version(pkg)
         except metadata.PackageNotFoundError:

@@ -19,10 +19,10 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import numpy as np  # noqa: E402
-from _common import conditions, target  # noqa: E402
+import numpy as np
+from _common import conditions, target
 
-from wamctl.puck import codec  # noqa: E402
+from wamctl.puck import codec
 
 
 def per_call_us(fn, args_list, batch: int, repeats: int) -> tuple[float, float]:
@@ -49,7 +49,9 @@ def main(argv: list[str] | None = None) -> int:
     torque_frames = [codec.pack_torques(t) for t in torques]
     counts = [int(x) for x in rng.integers(codec.POSITION_MIN, codec.POSITION_MAX, 256)]
     pos_frames = [codec.encode_position(c) for c in counts]
-    replies = [(int(v), codec.encode_reply(5, int(v), width=16)) for v in rng.integers(-32768, 32767, 256)]
+    replies = [
+        (int(v), codec.encode_reply(5, int(v), width=16)) for v in rng.integers(-32768, 32767, 256)
+    ]
     paths = {
         "pack_torques": (codec.pack_torques, torques),
         "unpack_torques": (codec.unpack_torques, torque_frames),

@@ -20,7 +20,9 @@ HERE = Path(__file__).resolve().parent
 
 
 def benchmarks() -> list[Path]:
-    return sorted(p for p in HERE.glob("*.py") if not p.name.startswith("_") and p.name != "run_all.py")
+    return sorted(
+        p for p in HERE.glob("*.py") if not p.name.startswith("_") and p.name != "run_all.py"
+    )
 
 
 def targets(obj, prefix=""):
@@ -51,16 +53,28 @@ def main(argv: list[str] | None = None) -> int:
         elapsed = round(time.monotonic() - t0, 1)
         if proc.returncode != 0:
             failed = True
-            results[name] = {"error": f"exit {proc.returncode}", "stderr": proc.stderr[-2000:], "seconds": elapsed}
+            results[name] = {
+                "error": f"exit {proc.returncode}",
+                "stderr": proc.stderr[-2000:],
+                "seconds": elapsed,
+            }
             continue
         try:
             results[name] = json.loads(proc.stdout)
         except json.JSONDecodeError:
             failed = True
-            results[name] = {"error": "output is not one JSON object", "stdout": proc.stdout[-2000:]}
+            results[name] = {
+                "error": "output is not one JSON object",
+                "stdout": proc.stdout[-2000:],
+            }
             continue
         results[name]["wall_seconds"] = elapsed
-    results["summary"] = {f"{n}.{k}": v["ok"] for n, r in results.items() if isinstance(r, dict) for k, v in targets(r)}
+    results["summary"] = {
+        f"{n}.{k}": v["ok"]
+        for n, r in results.items()
+        if isinstance(r, dict)
+        for k, v in targets(r)
+    }
     json.dump(results, sys.stdout, indent=1)
     sys.stdout.write("\n")
     return 1 if failed else 0

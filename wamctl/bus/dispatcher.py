@@ -30,8 +30,8 @@ from contextlib import contextmanager
 
 import can
 
-from wamctl.bus.transport import close_bus
 from wamctl.bus.events import BusEvent, BusEventKind, decode_error_frame
+from wamctl.bus.transport import close_bus
 from wamctl.errors import BusError, BusOffError, PuckTimeoutError
 from wamctl.puck.ids import FROM_MASK, GROUP_FLAG, NODE_ID_MASK
 
@@ -61,7 +61,9 @@ class Waiter:
 
     __slots__ = ("_dispatcher", "_done", "_match", "depth", "frames", "needed", "outstanding")
 
-    def __init__(self, dispatcher: Dispatcher, needed: dict[Key, int], match: Match | None, depth: int):
+    def __init__(
+        self, dispatcher: Dispatcher, needed: dict[Key, int], match: Match | None, depth: int
+    ):
         self._dispatcher = dispatcher
         self.needed = needed
         self.frames: dict[Key, list[can.Message]] = {k: [] for k in needed}
@@ -365,7 +367,9 @@ class Dispatcher:
         except (can.CanError, OSError) as exc:
             raise BusError(f"send of {msg.arbitration_id:#05x} failed: {exc}") from exc
         except Exception as exc:  # python-can-remote: WebsocketClosed and friends
-            raise BusError(f"send of {msg.arbitration_id:#05x} failed: {type(exc).__name__}: {exc}") from exc
+            raise BusError(
+                f"send of {msg.arbitration_id:#05x} failed: {type(exc).__name__}: {exc}"
+            ) from exc
 
     def request(
         self,

@@ -79,7 +79,9 @@ def decode_error_frame(msg: can.Message) -> list[BusEvent]:
         ctrl = data[1]
         if ctrl & (CAN_ERR_CRTL_RX_PASSIVE | CAN_ERR_CRTL_TX_PASSIVE):
             side = "/".join(
-                s for s, bit in (("rx", CAN_ERR_CRTL_RX_PASSIVE), ("tx", CAN_ERR_CRTL_TX_PASSIVE)) if ctrl & bit
+                s
+                for s, bit in (("rx", CAN_ERR_CRTL_RX_PASSIVE), ("tx", CAN_ERR_CRTL_TX_PASSIVE))
+                if ctrl & bit
             )
             out.append(BusEvent(BusEventKind.ERROR_PASSIVE, ts, f"{side} error-passive"))
         if ctrl & (CAN_ERR_CRTL_RX_WARNING | CAN_ERR_CRTL_TX_WARNING):
@@ -91,7 +93,9 @@ def decode_error_frame(msg: can.Message) -> list[BusEvent]:
     if cls & CAN_ERR_TX_TIMEOUT:
         out.append(BusEvent(BusEventKind.TX_TIMEOUT, ts, "transmit timed out"))
     if cls & CAN_ERR_ACK:
-        out.append(BusEvent(BusEventKind.NO_ACK, ts, "no ACK on transmission (no node on the bus?)"))
+        out.append(
+            BusEvent(BusEventKind.NO_ACK, ts, "no ACK on transmission (no node on the bus?)")
+        )
     if cls & (CAN_ERR_PROT | CAN_ERR_BUSERROR | CAN_ERR_LOSTARB | CAN_ERR_TRX):
         out.append(BusEvent(BusEventKind.PROTOCOL, ts, f"error class {cls:#05x}"))
     if not out:
@@ -118,5 +122,9 @@ def make_error_frame(kind: BusEventKind, *, timestamp: float = 0.0) -> can.Messa
     else:
         raise ValueError(f"no error frame for {kind}")
     return can.Message(
-        arbitration_id=cls, is_error_frame=True, is_extended_id=False, data=bytes(data), timestamp=timestamp
+        arbitration_id=cls,
+        is_error_frame=True,
+        is_extended_id=False,
+        data=bytes(data),
+        timestamp=timestamp,
     )

@@ -103,7 +103,11 @@ def open_bus(spec: str | BusSpec, *, allow_non_loopback: bool = False, **kwargs)
         If the transport cannot be opened (no such interface, server not reachable); the
         original error is chained.
     """
-    parsed = spec if isinstance(spec, BusSpec) else parse_bus_spec(spec, allow_non_loopback=allow_non_loopback)
+    parsed = (
+        spec
+        if isinstance(spec, BusSpec)
+        else parse_bus_spec(spec, allow_non_loopback=allow_non_loopback)
+    )
     try:
         if parsed.kind == "virtual":
             kwargs.setdefault("receive_own_messages", False)

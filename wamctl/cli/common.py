@@ -29,7 +29,9 @@ DEFAULT_BUS = "socketcan:wamcan0"
 _session_counter = 0
 
 
-def add_bus_arguments(parser: argparse.ArgumentParser, *, sim_default_lockstep: bool = False) -> None:
+def add_bus_arguments(
+    parser: argparse.ArgumentParser, *, sim_default_lockstep: bool = False
+) -> None:
     """Add ``--bus``, ``--sim``, ``--lockstep``, ``--scene``, ``--seed`` and ``--json``."""
     group = parser.add_argument_group("bus")
     group.add_argument(

@@ -37,7 +37,12 @@ WHOLE_HAND = GRASP | SPREAD
 CMD_HI, CMD_CLOSE, CMD_OPEN = 13, 18, 20
 
 try:  # the one copy of the mechanical numbers
-    from wamctl.models.config import BREAKAWAY_ENCODER_RATIO, FINGER_INNER_RATIO, FINGER_OUTER_RATIO, SPREAD_RATIO
+    from wamctl.models.config import (
+        BREAKAWAY_ENCODER_RATIO,
+        FINGER_INNER_RATIO,
+        FINGER_OUTER_RATIO,
+        SPREAD_RATIO,
+    )
 except ImportError:  # pragma: no cover - config not landed
     FINGER_INNER_RATIO, FINGER_OUTER_RATIO, BREAKAWAY_ENCODER_RATIO, SPREAD_RATIO = 125.0, 375.0, 50.0, 17.5
 

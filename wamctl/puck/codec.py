@@ -454,7 +454,9 @@ def make_get(dst: int, prop_id: int, *, group: bool = False) -> can.Message:
     )
 
 
-def make_set(dst: int, prop_id: int, value: int, *, group: bool = False, width: int = 32) -> can.Message:
+def make_set(
+    dst: int, prop_id: int, value: int, *, group: bool = False, width: int = 32
+) -> can.Message:
     """A host SET to node ``dst`` (or group ``dst``); 6 bytes by default as libbarrett sends."""
     return can.Message(
         arbitration_id=can_id(HOST_ID, dst, group=group),
