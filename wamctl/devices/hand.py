@@ -59,7 +59,12 @@ class Hand:
     poll : float
         Seconds between "done moving" polls (libbarrett: 0.1).
     tick : callable, optional
-        Called once per poll while waiting (keeps a lockstep simulator moving).
+        Called while waiting instead of sleeping: one call advances a lockstep simulator by
+        one control period (e.g. one position update of the arm). Waits are then counted in
+        calls of ``tick_period`` seconds each — simulated time, so a wait is deterministic
+        whatever the CPU does.
+    tick_period : float
+        Simulated seconds one ``tick()`` call stands for (the control period).
 
     Attributes
     ----------
@@ -71,7 +76,14 @@ class Hand:
         Some puck's ROLE has the strain-gauge option (0x0800).
     """
 
-    def __init__(self, pucks: Sequence[Puck], *, poll: float = 0.1, tick: Callable[[], object] | None = None):
+    def __init__(
+        self,
+        pucks: Sequence[Puck],
+        *,
+        poll: float = 0.1,
+        tick: Callable[[], object] | None = None,
+        tick_period: float = 0.002,
+    ):
         if [p.id for p in pucks] != list(HAND_IDS):
             raise ConfigurationError(f"a hand is pucks {list(HAND_IDS)}, got {[p.id for p in pucks]}")
         self.pucks = tuple(pucks)
@@ -79,6 +91,9 @@ class Hand:
         self.dispatcher = self.pucks[0].dispatcher
         self.poll = float(poll)
         self.tick = tick
+        if not tick_period > 0:
+            raise ConfigurationError(f"tick_period must be positive, got {tick_period!r}")
+        self.tick_period = float(tick_period)
         self.group.verify(("HOLD", "CMD", "MODE", "P", "T", "SG"))
         self.cts = np.array([self._safe_get(p, "CTS", 4096) for p in self.pucks], dtype=float)
         self.counts_per_rad = self.cts / (2 * math.pi) * _RATIOS
@@ -184,25 +199,33 @@ class Hand:
         return True
 
     def wait_done(self, digits: int = WHOLE_HAND, *, timeout: float = 15.0) -> None:
-        """Poll :meth:`done_moving` every ``poll`` seconds.
+        """Poll :meth:`done_moving` every ``poll`` seconds (simulated seconds with ``tick``).
 
         Raises
         ------
         PuckTimeoutError
             If the digits are still moving after ``timeout`` seconds.
         """
+        if self.tick is not None:
+            # simulated time: poll every ``poll`` s and give up after ``timeout`` s of ticks
+            per_poll = max(1, round(self.poll / self.tick_period))
+            polls_left = max(1, math.ceil(float(timeout) / (per_poll * self.tick_period)))
+            while not self.done_moving(digits):
+                if polls_left <= 0:
+                    raise PuckTimeoutError(
+                        f"hand digits {digits:#x} still moving after {timeout:.1f} s", prop="MODE"
+                    )
+                polls_left -= 1
+                for _ in range(per_poll):
+                    self.tick()
+            return
         deadline = time.monotonic() + float(timeout)
         while not self.done_moving(digits):
             if time.monotonic() >= deadline:
                 raise PuckTimeoutError(
                     f"hand digits {digits:#x} still moving after {timeout:.1f} s", prop="MODE"
                 )
-            if self.tick is not None:
-                end = time.monotonic() + self.poll
-                while time.monotonic() < end:
-                    self.tick()
-            else:
-                time.sleep(self.poll)
+            time.sleep(self.poll)
 
     # ------------------------------------------------------------------ sensors
 
