@@ -38,8 +38,8 @@ def add_bus_arguments(
         "--bus",
         metavar="SPEC",
         default=None,
-        help=f"virtual:NAME | socketcan:IFACE | remote:ws://127.0.0.1:PORT/ (default {DEFAULT_BUS}; "
-        "with --sim a private virtual bus)",
+        help=f"virtual:NAME | socketcan:IFACE | remote:ws://127.0.0.1:PORT/ | sim:NAME "
+        f"(default {DEFAULT_BUS}; with --sim a private in-process sim: channel)",
     )
     group.add_argument("--sim", action="store_true", help="start the simulated WAM in this process")
     group.add_argument(
