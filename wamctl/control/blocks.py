@@ -405,7 +405,6 @@ class TaskSpaceAttractor(_DynBlock):
         self.tolerance = float(tolerance)
         self._J = np.zeros((rows, n))
         self._err = np.zeros(rows)
-        self._I = np.eye(n)
         self.position_error = np.inf
         self.orientation_error = np.inf if (has_rot or has_wrist) else 0.0
 
@@ -456,14 +455,14 @@ class TaskSpaceAttractor(_DynBlock):
             s = float(np.linalg.norm(v[3:]))
             if s > self.max_angular_speed:
                 v[3:] *= self.max_angular_speed / s
-        F = self.D * (v - J @ dq)
+        Jdq = J @ dq
+        F = self.D * (v - Jdq)
         tau = J.T @ F
-        # null space: N = I - J⁺ J with a damped pseudo-inverse
+        # null space: N dq = dq - J⁺ J dq with the damped pseudo-inverse J⁺ = Jᵀ (J Jᵀ + λI)⁻¹,
+        # evaluated on the vector (an m×m solve) instead of forming J⁺ and the n×n N
         JJt = J @ J.T
-        JJt[np.diag_indices_from(JJt)] += 1e-4
-        Jpinv = J.T @ np.linalg.solve(JJt, np.eye(self.m))
-        N = self._I - Jpinv @ J
-        tau += N @ (-self.null_damping * dq)
+        JJt.flat[:: self.m + 1] += 1e-4
+        tau -= self.null_damping * (dq - J.T @ np.linalg.solve(JJt, Jdq))
         tau += self._limit_torque(q)
         if self.use_gravity:
             tau += self._gravity(q)
