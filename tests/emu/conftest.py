@@ -335,8 +335,14 @@ def peer(request, sim_server, sim_process, host) -> Iterator:
         auto_activate: bool = True,
         scene: str = "empty",
     ) -> Peer:
-        if kind == "virtual":
+        if kind in ("virtual", "vcan"):
+            spec = (
+                (f"socketcan:{os.environ.get('WAMCTL_VCAN_IFACE', 'vcan0')}",)
+                if kind == "vcan"
+                else ()
+            )
             server = sim_server(
+                *spec,
                 lockstep=lockstep,
                 seed=seed,
                 hand=hand,
@@ -345,18 +351,6 @@ def peer(request, sim_server, sim_process, host) -> Iterator:
                 scene=scene,
             )
             return Peer(kind, host(server.channel), server)
-        if kind == "vcan":
-            spec = f"socketcan:{os.environ.get('WAMCTL_VCAN_IFACE', 'vcan0')}"
-            server = sim_server(
-                spec,
-                lockstep=lockstep,
-                seed=seed,
-                hand=hand,
-                ft=ft,
-                auto_activate=auto_activate,
-                scene=scene,
-            )
-            return Peer(kind, host(spec), server)
         args = ["--seed", str(seed), "--scene", scene]
         if lockstep:
             args.append("--lockstep")
