@@ -79,7 +79,7 @@ def bus_session(args: argparse.Namespace, **server_options: Any) -> Iterator[Bus
     server = None
     spec = args.bus
     if args.sim:
-        from sim_bus.server import SimServer  # the simulator is optional at run time
+        from wamctl.simulation import SimServer  # the simulator is optional at run time
 
         _session_counter += 1
         spec = spec or f"sim:wamctl-sim-{os.getpid()}-{_session_counter}"

@@ -88,7 +88,7 @@ def _help(parser: argparse.ArgumentParser):
 
 def run(args: argparse.Namespace) -> int:
     """Serve until SIGTERM/SIGINT. Returns the exit code."""
-    from sim_bus.server import RemoteBridge, SimServer
+    from wamctl.simulation import RemoteBridge, SimServer
     from wamctl.bus import parse_bus_spec
     from wamctl.errors import ConfigurationError
 
