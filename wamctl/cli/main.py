@@ -28,7 +28,9 @@ SUBCOMMANDS = (
     "gravity_comp",
     "teach",
     "learn",
-    "playback",
+    "play",
+    "serve",
+    "record",
     "sim",
 )
 

@@ -1,10 +1,14 @@
-"""Playback: run a learned sequential skill inside the control loop.
+"""Playback: a learned sequential skill inside the control loop.
 
-:class:`SkillBlock` is a control block (``update(state) -> command``): each tick it builds
-the skill's observation from the robot state, asks the skill's fast runner which MP is
-active, and runs that MP's task-space attractor towards its learned goal.
+* :class:`SkillBlock` — a control block: observation → the skill's fast runner → the active
+  MP's :class:`MPController` (attractor on the spaces the MP owns).
+* :class:`PlayMode` — the mode ``wamctl play`` and ``wamctl serve`` run: hold / run / pause,
+  hand commands on MP activation, hand reads for the skill's observations.
+* :mod:`wamctl.playback.train` — recordings → skill file (``wamctl learn``).
 """
 
+from wamctl.playback.controller import MPController
+from wamctl.playback.mode import PlayMode
 from wamctl.playback.skill_block import SkillBlock, Switch
 
-__all__ = ["SkillBlock", "Switch"]
+__all__ = ["MPController", "PlayMode", "SkillBlock", "Switch"]

@@ -1,22 +1,25 @@
 """A control block that runs a learned skill (``learning.Skill``) in the control loop.
 
-Each tick (all buffers preallocated; no scikit-learn call, no dictionary work)::
+Each tick (buffers preallocated; no scikit-learn call)::
 
-    x     = tool position, forward kinematics of the encoder-derived joint angles state.q
+    T     = tool pose, forward kinematics of the encoder-derived joint angles state.q
     obs   = the skill's flat observation (layout ``skill.layout_``), written in place
-    mp    = runner.step(obs)            # the pre-compiled numpy fast path of the active node
-    τ     = attractors[mp].update(state) # TaskSpaceAttractor to the MP's learned goal
+    mp    = runner.step(obs)              # the pre-compiled numpy fast path of the active node
+    τ     = controllers[mp].update(state) # MPController on the spaces the MP owns
 
-Observation channels the block can fill: ``"tool_position"`` (3, from forward kinematics),
-``"joint_angles"`` (n, ``state.q``) and ``"hand"`` (1, from ``hand_state()``, a callable read
-every ``hand_every`` ticks — one hand GET P — and held in between); any other channel of the
-skill's layout is a :class:`~wamctl.errors.ConfigurationError` at construction, not a surprise
-in the loop.
+Observation channels it fills (widths as in :mod:`wamctl.mp_library`): ``tool_position``,
+``tool_orientation`` (quaternion x y z w, kept in one hemisphere from tick to tick),
+``joint_angles`` from ``state.q``; ``hand`` (4 finger angles) and ``strain`` (3) from
+:attr:`hand_q` / :attr:`strain`, which the play mode refreshes from the hand every few ticks;
+``object:<name>`` (7) from ``tracker()`` (a channel fed from outside the loop, e.g. the
+simulator's tracker or a motion-capture client). A channel the block cannot fill is a
+:class:`~wamctl.errors.ConfigurationError` at construction, not a surprise in the loop.
 
-Only position goals are learned, so each MP's attractor controls the tool position; an MP
-whose learned goal is not 3-dimensional is refused. A switch of the active MP is recorded
-(time, label) and ``on_switch(label, state)`` is called — at switches only, e.g. to send the
-hand command that belongs to the new MP; keep it to one frame.
+Each MP's learned goal is the concatenation of its task spaces' values (the library's
+``space`` order): its controller pulls ``tool_position`` and ``tool_orientation`` to the
+goal and leaves a space it does not own free; the hand part of a goal (space ``hand``) and the
+MP's ``hand`` command are for the play mode, which receives ``on_switch(label, state)`` at
+each switch (and for the first MP on the first tick).
 """
 
 from __future__ import annotations
@@ -27,12 +30,14 @@ from typing import Any
 
 import numpy as np
 
-from wamctl.control.blocks import TaskSpaceAttractor
+from wamctl.dynamics.rotations import matrix_from_quaternion, quaternion_from_matrix
 from wamctl.errors import ConfigurationError
+from wamctl.mp_library import OBJECT_PREFIX, LibraryMP, channel_width
+from wamctl.playback.controller import MPController
 
-__all__ = ["SkillBlock", "Switch"]
+__all__ = ["SkillBlock", "Switch", "goal_parts"]
 
-_FILLABLE = ("tool_position", "joint_angles", "hand")
+_SPACE_WIDTH = {"tool_position": 3, "tool_orientation": 4, "hand": 4}
 
 
 @dataclass(frozen=True)
@@ -45,53 +50,64 @@ class Switch:
     tool_position: tuple[float, float, float]
 
 
+def goal_parts(skill: Any, label: Any) -> dict[str, np.ndarray]:
+    """Split an MP's learned goal into its task channels: name -> values."""
+    goal = np.asarray(skill.goals_[label], dtype=float).ravel()
+    mp = skill.mp_library_[label]
+    out: dict[str, np.ndarray] = {}
+    o = 0
+    for ch, dims in mp.task_channels:
+        w = len(dims) if dims is not None else _SPACE_WIDTH.get(ch, 0)
+        if w == 0:
+            raise ConfigurationError(f"MP {label!r}: task channel {ch!r} has no known width")
+        out[ch] = goal[o:o + w]
+        o += w
+    if o != goal.size:
+        raise ConfigurationError(
+            f"MP {label!r}: learned goal has {goal.size} values, its spaces {list(out)} "
+            f"need {o}")
+    return out
+
+
 class SkillBlock:
-    """Run a fitted skill: active MP from the fast runner, torques from its attractor.
+    """Run a fitted skill: active MP from the fast runner, torques from its controller.
 
     Parameters
     ----------
     skill : learning.Skill
-        Fitted (or loaded with ``learning.io.load_skill``); goals must be tool positions (3,).
+        Fitted, or loaded with ``learning.io.load_skill``.
     dynamics : WamDynamics
-        Kinematics and gravity (its own Pinocchio data is made here).
-    attractor_options : dict, optional
-        Keyword arguments of every :class:`~wamctl.control.TaskSpaceAttractor`, or a mapping
-        label -> such a dict (per MP).
+    library : MPLibraryFile, optional
+        Hand commands, force terms and gains per MP; without it every MP controls the spaces
+        of its task channels with default gains.
     on_switch : callable, optional
-        ``on_switch(label, state)`` when the active MP changes (and for the first MP on the
-        first tick).
+        ``on_switch(label, state)`` when the active MP changes.
+    tracker : callable, optional
+        ``tracker() -> {name: array (7,)}`` for ``object:<name>`` channels (called every
+        ``tracker_every`` ticks; the last value is held in between).
+    controller_options : dict, optional
+        Keyword arguments of every :class:`MPController` (a library ``gain`` wins).
     start_node : int, optional
-        Start node of the skill's runner (default: the skill's initial node).
     max_switches : int
-        Capacity of the switch log.
-    hand_state : callable, optional
-        ``() -> float``: hand closure 0 (open) .. 1 (closed), for a skill observing ``"hand"``.
-    hand_every : int
-        Ticks between two ``hand_state()`` reads.
 
     Attributes
     ----------
     runner : learning.skill.SkillRunner
-    attractors : dict label -> TaskSpaceAttractor
+    controllers : dict label -> MPController
+    goals : dict label -> dict channel -> ndarray
     active_mp : label or None
     switches : list of Switch
-        The first entry is the MP active on the first tick.
-    tool_position : ndarray, shape (3,)
-        Tool position of the last tick [m].
+    tool_position : ndarray (3,)
+    hand_q : ndarray (4,)
+        Finger angles the ``hand`` channel reads (written by the play mode).
+    strain : ndarray (3,)
     """
 
-    def __init__(
-        self,
-        skill: Any,
-        dynamics: Any,
-        *,
-        attractor_options: Mapping[str, Any] | None = None,
-        on_switch: Callable[[Any, Any], None] | None = None,
-        start_node: int | None = None,
-        max_switches: int = 1000,
-        hand_state: Callable[[], float] | None = None,
-        hand_every: int = 25,
-    ) -> None:
+    def __init__(self, skill: Any, dynamics: Any, *, library: Any = None,
+                 on_switch: Callable[[Any, Any], None] | None = None,
+                 tracker: Callable[[], Mapping[str, Any]] | None = None, tracker_every: int = 25,
+                 controller_options: Mapping[str, Any] | None = None,
+                 start_node: int | None = None, max_switches: int = 10000) -> None:
         layout = list(getattr(skill, "layout_", None) or [])
         if not layout:
             raise ConfigurationError("SkillBlock needs a fitted skill (no layout_)")
@@ -99,36 +115,55 @@ class SkillBlock:
         self._slices: list[tuple[str, int, int]] = []
         o = 0
         for ch, w in layout:
-            if ch not in _FILLABLE:
-                raise ConfigurationError(
-                    f"the skill observes channel {ch!r}, which SkillBlock cannot build from the "
-                    f"robot state (it fills {list(_FILLABLE)})")
-            if ch == "hand" and hand_state is None:
-                raise ConfigurationError("the skill observes 'hand': give hand_state")
-            want = {"tool_position": 3, "hand": 1}.get(ch, n_q)
+            if ch.startswith(OBJECT_PREFIX):
+                if tracker is None:
+                    raise ConfigurationError(
+                        f"the skill observes {ch!r}: give a tracker of the object poses")
+                want = channel_width(ch)
+            elif ch == "joint_angles":
+                want = n_q
+            else:
+                try:
+                    want = channel_width(ch)
+                except KeyError:
+                    raise ConfigurationError(
+                        f"the skill observes channel {ch!r}, which SkillBlock cannot build from "
+                        "the robot state") from None
             if w != want:
                 raise ConfigurationError(f"channel {ch!r} has width {w}, expected {want}")
             self._slices.append((ch, o, o + w))
             o += w
         self.skill = skill
         self.dynamics = dynamics
+        self.library = library
         self.data = dynamics.new_data() if hasattr(dynamics, "new_data") else None
         self.obs = np.zeros(o)
-        self.hand_state = hand_state
-        self.hand_every = max(1, int(hand_every))
-        self.hand = np.zeros(1)
         self.tool_position = np.zeros(3)
-        per_mp = attractor_options is not None and all(
-            isinstance(v, Mapping) for v in attractor_options.values()) and bool(attractor_options)
-        self.attractors: dict[Any, TaskSpaceAttractor] = {}
+        self.tool_quaternion = np.array([0.0, 0.0, 0.0, 1.0])
+        self._qprev = np.array([0.0, 0.0, 0.0, 1.0])
+        self.hand_q = np.zeros(4)
+        self.strain = np.zeros(3)
+        self.tracker = tracker
+        self.tracker_every = max(1, int(tracker_every))
+        self.objects: dict[str, np.ndarray] = {}
+        self.goals: dict[Any, dict[str, np.ndarray]] = {}
+        self.controllers: dict[Any, MPController] = {}
+        base = dict(controller_options or {})
         for lab in skill.graph_.labels():
-            goal = np.asarray(skill.goals_.get(lab, ()), dtype=float)
-            if goal.shape != (3,):
-                raise ConfigurationError(
-                    f"MP {lab!r}: learned goal has shape {goal.shape}; SkillBlock runs "
-                    "tool-position goals (3,)")
-            opts = dict(attractor_options.get(lab, {}) if per_mp else (attractor_options or {}))
-            self.attractors[lab] = TaskSpaceAttractor(dynamics, position=goal, **opts)
+            parts = goal_parts(skill, lab)
+            self.goals[lab] = parts
+            spec: LibraryMP | None = None
+            if library is not None and str(lab) in library:
+                spec = library[str(lab)]
+            opts = dict(base)
+            if spec is not None and spec.gain is not None:
+                opts["gain"] = spec.gain
+            q = parts.get("tool_orientation")
+            self.controllers[lab] = MPController(
+                dynamics, position=parts.get("tool_position"),
+                orientation=None if q is None else matrix_from_quaternion(q),
+                force=None if spec is None else spec.force,
+                torque=None if spec is None else spec.torque, **opts)
         self.runner = skill.runner(start_node)
         self.on_switch = on_switch
         self.max_switches = int(max_switches)
@@ -149,35 +184,54 @@ class SkillBlock:
         """Labels of the MPs that were active, in order."""
         return [s.label for s in self.switches]
 
+    @property
+    def controller(self) -> MPController | None:
+        return None if self.active_mp is None else self.controllers[self.active_mp]
+
     def reset(self, state: Any) -> None:
-        """First tick of a run: back to the start node, attractors reset."""
+        """Back to the start node (the first tick of a run, or a restart)."""
         self.runner.reset()
         self.active_mp = None
         self.switches.clear()
-        for att in self.attractors.values():
-            r = getattr(att, "reset", None)
-            if r is not None:
-                r(state)
 
-    def update(self, state: Any) -> np.ndarray:
-        q = state.q
-        dyn = self.dynamics
-        T = dyn.tool_pose(q, self.data) if self.data is not None else dyn.tool_pose(q)
+    def _observe(self, state: Any, T: np.ndarray) -> np.ndarray:
         x = self.tool_position
-        x[0] = T[0, 3]
-        x[1] = T[1, 3]
-        x[2] = T[2, 3]
-        if self.hand_state is not None and state.tick % self.hand_every == 0:
-            self.hand[0] = self.hand_state()
+        x[:] = T[:3, 3]
+        quat = quaternion_from_matrix(T[:3, :3], out=self.tool_quaternion)
+        if float(np.dot(quat, self._qprev)) < 0.0:
+            np.negative(quat, out=quat)
+        self._qprev[:] = quat
+        if self.tracker is not None and state.tick % self.tracker_every == 0:
+            for k, v in (self.tracker() or {}).items():
+                self.objects[k] = np.asarray(v, dtype=float)
         obs = self.obs
         for ch, lo, hi in self._slices:
-            obs[lo:hi] = x if ch == "tool_position" else (self.hand if ch == "hand" else q)
-        mp = self.runner.step(obs)
+            if ch == "tool_position":
+                obs[lo:hi] = x
+            elif ch == "tool_orientation":
+                obs[lo:hi] = quat
+            elif ch == "joint_angles":
+                obs[lo:hi] = state.q
+            elif ch == "hand":
+                obs[lo:hi] = self.hand_q
+            elif ch == "strain":
+                obs[lo:hi] = self.strain
+            else:
+                v = self.objects.get(ch[len(OBJECT_PREFIX):])
+                if v is not None:
+                    obs[lo:hi] = v
+        return obs
+
+    def update(self, state: Any) -> np.ndarray:
+        dyn = self.dynamics
+        T = dyn.tool_pose(state.q, self.data) if self.data is not None else dyn.tool_pose(state.q)
+        mp = self.runner.step(self._observe(state, T))
         if mp != self.active_mp:
             self.active_mp = mp
+            x = self.tool_position
             if len(self.switches) < self.max_switches:
                 self.switches.append(Switch(float(state.t), int(state.tick), mp,
                                             (float(x[0]), float(x[1]), float(x[2]))))
             if self.on_switch is not None:
                 self.on_switch(mp, state)
-        return self.attractors[mp].update(state)
+        return self.controllers[mp].update(state, T)

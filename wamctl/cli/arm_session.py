@@ -1,0 +1,101 @@
+"""What the arm-running commands (teach, play, serve) share: loop options, bring-up, metadata.
+
+``add_loop_arguments`` adds ``--rate``, ``--spin-us``, ``--sched-fifo``, ``--cpu`` and
+``--activate-timeout``; :func:`bring_up` connects (discovery, wake, zero, safety start-up),
+checks the arm is a 7-DOF WAM, builds the dynamics model and the clock (lockstep with a
+lockstep simulator, else real time), and returns them with the metadata a recording stores.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from wamctl.errors import ConfigurationError
+
+__all__ = ["ArmContext", "add_loop_arguments", "bring_up"]
+
+
+def add_loop_arguments(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("control loop")
+    g.add_argument("--rate", type=float, default=500.0, metavar="HZ",
+                   help="control rate (default 500)")
+    g.add_argument("--spin-us", type=float, default=350.0, metavar="US",
+                   help="real time: spin before each deadline (default 350; 0 = sleep only)")
+    g.add_argument("--sched-fifo", action="store_true", help="ask for SCHED_FIFO for the loop")
+    g.add_argument("--cpu", type=int, default=None, metavar="N",
+                   help="pin the control thread to CPU N")
+    g.add_argument("--activate-timeout", type=float, default=60.0, metavar="S",
+                   help="stop if the arm is not activated (Shift+Activate) within S control "
+                        "seconds (default 60)")
+    g.add_argument("--no-hand-init", action="store_true",
+                   help="the hand is already initialised: skip HI")
+
+
+def check_loop_arguments(args: argparse.Namespace) -> float:
+    """Validate the loop options; returns the control period [s]."""
+    rate = args.rate
+    if not math.isfinite(rate) or not 0 < rate <= 1000:
+        raise ConfigurationError(f"--rate must be in (0, 1000] Hz, got {rate}")
+    if not math.isfinite(args.spin_us) or not 0 <= args.spin_us < 1e6 / rate:
+        raise ConfigurationError(f"--spin-us must be in [0, period), got {args.spin_us}")
+    t = args.activate_timeout
+    if not math.isfinite(t) or t <= 0:
+        raise ConfigurationError(f"--activate-timeout must be a positive number, got {t}")
+    if args.cpu is not None:
+        import os
+
+        cpus = os.sched_getaffinity(0)
+        if args.cpu not in cpus:
+            raise ConfigurationError(f"--cpu {args.cpu}: this process may run on CPUs "
+                                     f"{sorted(cpus)} only")
+    return 1.0 / rate
+
+
+@dataclass
+class ArmContext:
+    """A connected arm and what runs it."""
+
+    robot: Any
+    wam: Any
+    hand: Any
+    dynamics: Any
+    clock: Any
+    period: float
+    lockstep: bool
+    metadata: dict[str, Any]
+
+
+def bring_up(args: argparse.Namespace, session: Any, period: float) -> ArmContext:
+    """Connect, check, and build dynamics, clock and recording metadata."""
+    from wamctl import __version__
+    from wamctl.cli.discover import wake_settle
+    from wamctl.control import LockstepClock, RealTimeClock
+    from wamctl.dynamics import WamDynamics
+    from wamctl.robot.connect import connect
+
+    robot = connect(session.dispatcher, hand=not getattr(args, "no_hand", False), ft=False,
+                    wake_settle=wake_settle(args, session))
+    wam = robot.wam
+    if wam is None:
+        raise ConfigurationError("no arm on the bus")
+    if wam.n_dof != 7:
+        raise ConfigurationError(f"this command needs the 7-DOF WAM; this is a {robot.kind}")
+    dyn = WamDynamics(hand=robot.hand is not None)
+    lockstep = bool(session.lockstep)
+    clock = (LockstepClock() if lockstep else
+             RealTimeClock(spin=args.spin_us * 1e-6, sched_fifo=args.sched_fifo, cpu=args.cpu))
+    inv = robot.inventory.as_dict() if robot.inventory is not None else {}
+    meta = {
+        "software": {"wamctl": __version__},
+        "robot": {"kind": robot.kind, "pucks": inv.get("pucks", []),
+                  "zeroed_now": bool(robot.zeroed_now),
+                  "home_rad": None if wam.home is None else [float(v) for v in wam.home]},
+        "bus": session.spec,
+        "clock": "lockstep" if lockstep else "realtime",
+        "period_s": period,
+    }
+    return ArmContext(robot=robot, wam=wam, hand=robot.hand, dynamics=dyn, clock=clock,
+                      period=period, lockstep=lockstep, metadata=meta)

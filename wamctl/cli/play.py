@@ -1,0 +1,97 @@
+"""``wamctl play``: run a learned skill on the arm, in the fixed-rate control thread.
+
+    wamctl play SKILL.npz [--socket PATH] [--wait-start] [bus arguments]
+
+The arm is woken and held; the skill starts at once (or on ``{"cmd": "start"}`` with
+``--wait-start``) and each MP moves the spaces its library entry owns — tool position and
+orientation by an attractor, the hand command on activation, constant force terms. It ends
+when the skill's last MP has been active ``--final-hold`` seconds (or after ``--seconds``),
+then the arm goes IDLE. Control socket: ``start``, ``pause`` (hold), ``resume``, ``stop``,
+``status`` (active MP, switches, tick statistics), ``quit``. With ``--stay`` the command
+keeps holding after the skill is done until ``quit`` (for scripted sessions).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+from wamctl.cli.arm_session import add_loop_arguments, bring_up, check_loop_arguments
+from wamctl.cli.common import add_bus_arguments, bus_session, emit
+from wamctl.cli.discover import add_wake_argument
+from wamctl.errors import ConfigurationError
+
+__all__ = ["register", "run"]
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("play", help="run a learned skill", description=__doc__,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("skill", metavar="SKILL.npz")
+    p.add_argument("--socket", default=None, metavar="PATH", help="serve a control socket")
+    p.add_argument("--wait-start", action="store_true", help="hold until {\"cmd\": \"start\"}")
+    p.add_argument("--seconds", type=float, default=120.0, metavar="S",
+                   help="stop the skill after S control seconds (default 120)")
+    p.add_argument("--final-hold", type=float, default=2.0, metavar="S",
+                   help="seconds on the last MP before the skill is done (default 2)")
+    p.add_argument("--stay", action="store_true", help="keep holding after the skill is done")
+    add_loop_arguments(p)
+    add_wake_argument(p)
+    add_bus_arguments(p)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from wamctl.playback.mode import PlayMode
+    from wamctl.playback.train import load_trained_skill
+    from wamctl.session.hand_init import HandInitMode
+    from wamctl.session.modes import ModeSwitch
+    from wamctl.session.runner import Session
+
+    period = check_loop_arguments(args)
+    for name in ("seconds", "final_hold"):
+        v = getattr(args, name)
+        if not math.isfinite(v) or v <= 0:
+            raise ConfigurationError(f"--{name.replace('_', '-')} must be a positive number")
+    if not Path(args.skill).is_file():
+        raise ConfigurationError(f"skill file {args.skill!r} not found")
+    skill, library = load_trained_skill(args.skill)
+    if args.socket is not None:
+        from wamctl.cli.teach import _check_socket_path
+
+        _check_socket_path(args.socket)
+    with bus_session(args) as bus:
+        ctx = bring_up(args, bus, period)
+        holder: dict = {}
+        play = PlayMode(skill, ctx.dynamics, library=library, hand=ctx.hand,
+                        autostart=not args.wait_start, final_hold=args.final_hold,
+                        quit_when_done=not args.stay, max_seconds=args.seconds,
+                        stats=lambda: _stats(holder))
+        switch = ModeSwitch(play)
+        if ctx.hand is not None and not args.no_hand_init:
+            switch.mode = HandInitMode(ctx.dynamics, ctx.hand, switch, play)
+        session = Session(ctx.wam, switch, ctx.clock, period=period, socket_path=args.socket,
+                          activate_timeout=args.activate_timeout)
+        holder["runner"] = session.runner
+        summary = session.run()
+    st = play.status()
+    payload = {"skill": str(args.skill), "done": st["done"], "sequence": st["sequence"],
+               "switches": [{"t_s": round(s.t, 3), "mp": str(s.label),
+                             "tool_position": [round(v, 4) for v in s.tool_position]}
+                            for s in play.block.switches],
+               "ticks": summary.get("ticks"), "late_ticks": summary.get("late_ticks"),
+               "missed_replies": summary.get("missed_replies"),
+               "interrupted": summary.get("interrupted"), "arm": "idle"}
+    text = (f"skill {'done' if st['done'] else 'not finished'}: "
+            f"{' → '.join(st['sequence']) or '(no MP ran)'}\narm stopped (IDLE)")
+    emit(args, payload, text)
+    return 130 if summary.get("interrupted") else 0
+
+
+def _stats(holder: dict) -> dict:
+    r = holder.get("runner")
+    if r is None:
+        return {}
+    s = r.stats.summary()
+    return {k: s.get(k) for k in ("ticks", "late_ticks", "missed_replies")}

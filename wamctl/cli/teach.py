@@ -1,0 +1,138 @@
+"""``wamctl teach``: record demonstrations by moving the gravity-compensated arm by hand.
+
+The arm is woken (discovery, wake-up, zeroing if needed) and floats in gravity compensation
+under the fixed-rate loop; the hand is initialised (HI) first unless ``--no-hand-init``. You
+move the arm and mark each movement-primitive switch:
+
+* from the terminal: single keys (listed on screen) with a live status line — demonstration,
+  active MP, seconds, samples;
+* from the control socket (``--socket PATH``): one JSON object per line, one JSON reply line::
+
+      {"cmd": "start"}  {"cmd": "mark", "mp": "NAME"}  {"cmd": "hand", "action": "close"}
+      {"cmd": "stop"}   {"cmd": "status"}              {"cmd": "quit"}
+
+Every ``start`` opens a new MCAP file ``DIR/demo_<k>.mcap`` (existing files are never
+overwritten); ``stop`` closes it and replies its path. ``quit``, Ctrl-C, SIGTERM or a fault
+close the open file and leave the arm IDLE. With ``--sim`` the simulated WAM floats the same
+way (nobody pushes it unless a script does, e.g. ``wamctl demo``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from wamctl.cli.arm_session import add_loop_arguments, bring_up, check_loop_arguments
+from wamctl.cli.common import add_bus_arguments, bus_session, emit
+from wamctl.cli.discover import add_wake_argument
+
+__all__ = ["register", "run"]
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("teach", help="record demonstrations in gravity compensation",
+                              description=__doc__,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--library", required=True, metavar="LIB.toml",
+                   help="the MP library (TOML) whose MPs you mark")
+    p.add_argument("--out", required=True, metavar="DIR", help="where the MCAP files go")
+    p.add_argument("--socket", default=None, metavar="PATH", help="serve a control socket")
+    p.add_argument("--prefix", default="demo", help="file name prefix (default demo)")
+    p.add_argument("--no-keys", action="store_true", help="do not read keys from the terminal")
+    add_loop_arguments(p)
+    add_wake_argument(p)
+    add_bus_arguments(p)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from wamctl.mp_library import load_library
+    from wamctl.session.hand_init import HandInitMode
+    from wamctl.session.modes import ModeSwitch
+    from wamctl.session.runner import Session
+    from wamctl.teach.keys import KeyReader, StatusLine, key_command, key_help
+    from wamctl.teach.mode import TeachMode, check_writable_dir
+
+    # everything a person can get wrong is checked before the arm is touched
+    period = check_loop_arguments(args)
+    library = load_library(args.library)
+    from pathlib import Path
+
+    out_dir = Path(args.out)
+    check_writable_dir(out_dir)
+    if args.socket is not None:
+        _check_socket_path(args.socket)
+
+    with bus_session(args) as bus:
+        ctx = bring_up(args, bus, period)
+        meta = {**ctx.metadata, "library_file": str(args.library)}
+        status: StatusLine | None = None
+        use_keys = not args.no_keys and not args.json and KeyReader.available()
+
+        def on_event(kind: str, detail: dict) -> None:
+            if status is not None and kind in ("start", "stop"):
+                status.say(f"{kind}: {detail.get('file')}")
+
+        teach = TeachMode(ctx.dynamics, library, out_dir, hand=ctx.hand,
+                          dispatcher=bus.dispatcher, metadata=meta, on_event=on_event)
+        switch = ModeSwitch(teach)
+        if ctx.hand is not None and not args.no_hand_init:
+            switch = ModeSwitch(teach)
+            switch.mode = HandInitMode(ctx.dynamics, ctx.hand, switch, teach)
+        session = Session(ctx.wam, switch, ctx.clock, period=period, socket_path=args.socket,
+                          activate_timeout=args.activate_timeout)
+        keys = None
+        if use_keys:
+            names = library.names
+
+            def on_key(k: str) -> None:
+                if k == "?":
+                    status.say(key_help(names))
+                    return
+                cmd = key_command(k, names)
+                if cmd is not None:
+                    reply = session.command(cmd)
+                    if not reply.get("ok"):
+                        status.say(f"refused: {reply.get('error')}")
+
+            def line() -> str:
+                st = teach.status()
+                rec = (f"REC demo {st['demonstration']}" if st["recording"] else "not recording")
+                return (f"[{switch.mode.name}] {rec} | MP {st['mp'] or '-'} | "
+                        f"{st['seconds']:.1f} s | {st['samples']} samples")
+
+            status = StatusLine(line).start()
+            status.say(key_help(names))
+            keys = KeyReader(on_key).start()
+        try:
+            summary = session.run()
+        finally:
+            if keys is not None:
+                keys.stop()
+            if status is not None:
+                status.stop()
+    files = [str(p) for p in teach.files]
+    payload = {"files": files, "demonstrations": len(files), "ticks": summary.get("ticks"),
+               "late_ticks": summary.get("late_ticks"),
+               "missed_replies": summary.get("missed_replies"),
+               "interrupted": summary.get("interrupted"), "arm": "idle"}
+    text = (f"{len(files)} demonstration(s) recorded" + "".join(f"\n  {f}" for f in files)
+            + "\narm stopped (IDLE)")
+    emit(args, payload, text)
+    return 130 if summary.get("interrupted") else 0
+
+
+def _check_socket_path(path: str) -> None:
+    import os
+
+    from wamctl.errors import ConfigurationError
+
+    d = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(d):
+        raise ConfigurationError(f"--socket {path!r}: directory {d!r} does not exist")
+    if not os.access(d, os.W_OK):
+        raise ConfigurationError(f"--socket {path!r}: directory {d!r} is not writable")
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(run(argparse.Namespace()))

@@ -1,0 +1,217 @@
+"""Play mode: the learned sequencer running in the control thread.
+
+Until ``start`` (or at once with ``autostart``) the arm holds its pose. Running, the
+:class:`SkillBlock` picks the active MP every tick and its controller moves the arm; when an
+MP becomes active its hand command is sent (or, for an MP that owns the ``hand`` space, the
+fingers are moved to its learned hand goal). Commands::
+
+    {"cmd": "start"}    run the skill from its initial node
+    {"cmd": "pause"}    hold the current pose (the skill's state is kept)
+    {"cmd": "resume"}   go on from where it paused
+    {"cmd": "stop"}     hold the current pose; the run is over (start runs it again)
+    {"cmd": "status"}   state, active MP, switches so far, tick statistics
+
+The arm is never left powered without a controller: holding is a joint PID + gravity, and the
+session that runs this mode puts every puck IDLE when it ends. The skill is *done* once its
+last MP (a node without successors) has been active for ``final_hold`` seconds; with
+``quit_when_done`` the session then ends.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import numpy as np
+
+from wamctl.control.blocks import JointHold
+from wamctl.control.state import ControlState
+from wamctl.errors import WamError
+from wamctl.playback.skill_block import SkillBlock
+from wamctl.session.modes import Mode, refuse
+from wamctl.teach.mode import send_hand_command
+
+__all__ = ["PlayMode"]
+
+
+class PlayMode(Mode):
+    """Run a skill; hold before start, when paused and after stop.
+
+    Parameters
+    ----------
+    skill : learning.Skill
+    dynamics : WamDynamics
+    library : MPLibraryFile, optional
+        Per MP: hand command, force terms, gains (the skill file's own library normally).
+    hand : Hand, optional
+    tracker : callable, optional
+        Object poses for ``object:<name>`` channels.
+    autostart : bool
+        Start the skill on the first tick.
+    final_hold : float
+        Seconds the last MP must be active before the skill counts as done.
+    quit_when_done : bool
+        Ask the session to end once done.
+    max_seconds : float or None
+        Stop (hold) after this many control seconds of running.
+    hand_every : int
+        Ticks between hand reads (finger angles and strain alternate) for the ``hand`` and
+        ``strain`` channels; reads happen only if the skill observes them.
+    stats : callable, optional
+        ``stats() -> dict`` for ``status`` (the loop's tick statistics).
+    controller_options : dict, optional
+    """
+
+    name = "play"
+
+    def __init__(self, skill: Any, dynamics: Any, *, library: Any = None, hand: Any = None,
+                 tracker: Callable[[], Mapping[str, Any]] | None = None,
+                 autostart: bool = False, final_hold: float = 2.0,
+                 quit_when_done: bool = False, max_seconds: float | None = None,
+                 hand_every: int = 25, stats: Callable[[], dict[str, Any]] | None = None,
+                 controller_options: Mapping[str, Any] | None = None) -> None:
+        self.block = SkillBlock(skill, dynamics, library=library, on_switch=self._on_switch,
+                                tracker=tracker, controller_options=controller_options)
+        self.skill = skill
+        self.library = library
+        self.hand = hand
+        self.hold = JointHold(dynamics)
+        self.final_hold = float(final_hold)
+        self.quit_when_done = bool(quit_when_done)
+        self.max_seconds = max_seconds
+        self.hand_every = max(2, int(hand_every))
+        self.stats = stats
+        chans = {ch for ch, _ in skill.layout_}
+        self._reads_hand = hand is not None and bool(chans & {"hand", "strain"})
+        self._lock = threading.Lock()
+        self._requests: list[str] = []
+        self.state = "ready"
+        self._autostart = bool(autostart)
+        self._t = 0.0
+        self._run_t0 = 0.0
+        self._terminal_since: float | None = None
+        self.done = False
+        self.hand_errors = 0
+        self._pending_hand: list[tuple[str, Any]] = []
+        self.runs = 0
+
+    # ---------------------------------------------------------------- control thread
+    def enter(self, state: ControlState) -> None:
+        self._hold_here(state)
+        if self._autostart:
+            self._autostart = False
+            self._begin(state)
+
+    def _hold_here(self, state: ControlState) -> None:
+        self.hold._fixed_goal = False
+        self.hold.reset(state)
+
+    def _begin(self, state: ControlState) -> None:
+        self.block.reset(state)
+        self.state = "running"
+        self.done = False
+        self._terminal_since = None
+        self._run_t0 = float(state.t)
+        self.runs += 1
+
+    def _on_switch(self, label: Any, state: ControlState) -> None:
+        lib = self.library
+        spec = lib[str(label)] if lib is not None and str(label) in lib else None
+        if spec is not None and spec.hand is not None:
+            self._pending_hand.append(("command", spec.hand))
+        elif "hand" in self.block.goals.get(label, {}):
+            self._pending_hand.append(("move", self.block.goals[label]["hand"]))
+
+    def update(self, state: ControlState) -> np.ndarray:
+        self._t = float(state.t)
+        if self._requests:
+            with self._lock:
+                reqs, self._requests = self._requests, []
+            for r in reqs:
+                if r == "start":
+                    self._begin(state)
+                elif r == "pause" and self.state == "running":
+                    self.state = "paused"
+                    self._hold_here(state)
+                elif r == "resume" and self.state == "paused":
+                    self.state = "running"
+                elif r == "stop" and self.state in ("running", "paused"):
+                    self.state = "stopped"
+                    self._hold_here(state)
+        if self.state == "running":
+            tau = self.block.update(state)
+            if self.block.terminal:
+                if self._terminal_since is None:
+                    self._terminal_since = self._t
+                elif not self.done and self._t - self._terminal_since >= self.final_hold:
+                    self.done = True
+                    if self.quit_when_done:
+                        self.finished = True
+                        self.quit_requested = True
+            else:
+                self._terminal_since = None
+            if self.max_seconds is not None and self._t - self._run_t0 >= self.max_seconds:
+                self.state = "stopped"
+                if self.quit_when_done:
+                    self.finished = True
+                    self.quit_requested = True
+            return tau
+        return self.hold.update(state)
+
+    quit_requested = False
+
+    def after_tick(self, state: ControlState) -> None:
+        if self._pending_hand and self.hand is not None:
+            actions, self._pending_hand = self._pending_hand, []
+            for kind, arg in actions:
+                try:
+                    if kind == "command":
+                        send_hand_command(self.hand, arg)
+                    else:
+                        self.hand.move_to(arg, wait=False)
+                except WamError:
+                    self.hand_errors += 1
+        elif self._pending_hand:
+            self._pending_hand.clear()
+        if self._reads_hand and self.state == "running":
+            phase = state.tick % self.hand_every
+            try:
+                if phase == 0:
+                    self.block.hand_q[:] = self.hand.positions()
+                elif phase == self.hand_every // 2:
+                    self.block.strain[:] = self.hand.strain_gauges()[:3]
+            except WamError:
+                self.hand_errors += 1
+
+    # ---------------------------------------------------------------- commands
+    def command(self, cmd: dict[str, Any]) -> dict[str, Any]:
+        name = cmd.get("cmd")
+        if name == "status":
+            return {"ok": True, **self.status()}
+        allowed = {"start": ("ready", "stopped", "running", "paused"), "pause": ("running",),
+                   "resume": ("paused",), "stop": ("running", "paused")}
+        if name == "quit":
+            self.finished = True
+            self.quit_requested = True
+            return {"ok": True}
+        if name not in allowed:
+            return refuse(f"unknown command {name!r} (start, pause, resume, stop, status, quit)")
+        if self.state not in allowed[name]:
+            return refuse(f"cannot {name} while {self.state}")
+        with self._lock:
+            self._requests.append(name)
+        return {"ok": True, "state": self.state}
+
+    def status(self) -> dict[str, Any]:
+        out = {"mode": self.name, "state": self.state, "done": self.done,
+               "active_mp": None if self.block.active_mp is None else str(self.block.active_mp),
+               "switches": len(self.block.switches),
+               "sequence": [str(s) for s in self.block.sequence], "runs": self.runs,
+               "hand_errors": self.hand_errors}
+        if self.stats is not None:
+            try:
+                out["ticks"] = self.stats()
+            except Exception:  # statistics are a courtesy
+                out["ticks"] = None
+        return out
