@@ -37,6 +37,9 @@ array, inconsistent shapes).
 from __future__ import annotations
 
 import json
+import math
+import os
+import tempfile
 import warnings
 import zipfile
 from os import PathLike
@@ -51,7 +54,7 @@ from sklearn.preprocessing import StandardScaler
 from sklearn.svm import SVC
 
 from .demonstration import MPLibrary, _selection
-from .errors import SkillFileError
+from .errors import LearningTypeError, SkillFileError
 from .graph import SequenceGraph
 from .transitions import (
     GMMClassifier,
@@ -196,21 +199,101 @@ def _label(x):
     return x
 
 
-def save_skill(skill, path: str | PathLike) -> Path:
-    """Save a fitted skill (format ``learning.skill`` v1, see module docstring).
+def _json_metadata(value, where: str = "metadata"):
+    """``value`` as plain JSON (numpy scalars and arrays converted), or LearningTypeError."""
+    if isinstance(value, np.ndarray):
+        if value.dtype == object:
+            raise LearningTypeError(f"{where}: object arrays cannot be stored in skill metadata")
+        value = value.tolist()
+    elif isinstance(value, np.generic):
+        value = value.item()
+    if value is None or isinstance(value, bool | int | str):
+        return value
+    if isinstance(value, float):
+        if not math.isfinite(value):
+            raise LearningTypeError(f"{where}: non-finite number {value!r} is not JSON")
+        return value
+    if isinstance(value, list | tuple):
+        return [_json_metadata(v, f"{where}[{i}]") for i, v in enumerate(value)]
+    if isinstance(value, dict):
+        out = {}
+        for k, v in value.items():
+            if not isinstance(k, str):
+                raise LearningTypeError(f"{where}: key {k!r} is not a str (JSON object keys are)")
+            out[k] = _json_metadata(v, f"{where}[{k!r}]")
+        return out
+    raise LearningTypeError(
+        f"{where}: {type(value).__name__} cannot be stored in skill metadata (JSON values only)"
+    )
+
+
+def _npz_path(path: Path) -> Path:
+    return path if path.suffix == ".npz" else path.with_name(path.name + ".npz")
+
+
+def _write_atomic(path: Path, arrays: dict, overwrite: bool) -> None:
+    """Write the archive to a temporary file beside ``path``, then rename it into place.
+
+    A failed save leaves no partial file and never damages an existing one.
+    """
+    if path.exists() and not overwrite:
+        raise SkillFileError(f"{path}: file exists; pass overwrite=True to replace it")
+    if path.is_dir():
+        raise SkillFileError(f"{path}: is a directory")
+    tmp = None
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        with os.fdopen(fd, "wb") as f:
+            np.savez_compressed(f, **arrays)
+        os.replace(tmp, path)
+        tmp = None
+    except OSError as exc:
+        raise SkillFileError(f"{path}: cannot write skill file ({exc.strerror or exc})") from exc
+    finally:
+        if tmp is not None:
+            try:
+                os.unlink(tmp)
+            except OSError:
+                pass
+
+
+def save_skill(
+    skill, path: str | PathLike, *, metadata: dict | None = None, overwrite: bool = False
+) -> Path:
+    """Save a fitted skill (format ``learning.skill``, see module docstring).
 
     Parameters
     ----------
     skill : Skill
         Fitted.
     path : str or path-like
-        Written as given (``numpy.savez_compressed`` appends ``.npz`` if missing; the returned
-        path is the file actually written).
+        ``.npz`` is appended if missing; the returned path is the file actually written.
+    metadata : dict, optional
+        Free-form JSON (str keys; str, int, finite float, bool, None, lists, dicts; numpy
+        scalars and arrays are converted to lists/numbers). Given back by :func:`load_skill`
+        as ``skill.metadata_``. Default: the skill's own ``metadata_`` if it has one, else
+        ``{}``.
+    overwrite : bool, default False
+        Replace an existing file. The file is written to a temporary name and renamed, so a
+        failed save never leaves a partial or damaged file.
 
     Returns
     -------
     Path
+
+    Raises
+    ------
+    SkillFileError
+        The file exists (and not ``overwrite``) or cannot be written.
+    LearningTypeError
+        ``metadata`` is not JSON.
     """
+    if metadata is None:
+        metadata = getattr(skill, "metadata_", None) or {}
+    if not isinstance(metadata, dict):
+        raise LearningTypeError(f"metadata must be a dict, got {type(metadata).__name__}")
+    metadata = _json_metadata(metadata)
+    path = _npz_path(Path(path))
     skill._check_fitted()
     w = _Writer()
     params = skill.get_params()
@@ -270,12 +353,12 @@ def save_skill(skill, path: str | PathLike) -> Path:
         "goals": goals,
         "graph": skill.graph_.to_dict(),
         "nodes": nodes,
+        "metadata": metadata,
     }
     text = json.dumps(header, allow_nan=True)
     w.arrays["header"] = np.frombuffer(text.encode("utf-8"), dtype=np.uint8)
-    path = Path(path)
-    np.savez_compressed(path, **w.arrays)
-    return path if path.suffix == ".npz" else path.with_name(path.name + ".npz")
+    _write_atomic(path, w.arrays, overwrite)
+    return path
 
 
 def _read(path: Path) -> tuple[dict, dict]:
@@ -320,7 +403,8 @@ def load_skill(path: str | PathLike):
     Returns
     -------
     Skill
-        Fitted: ``goals_``, ``sigmas_``, ``graph_``, ``fast_`` and ``estimators_`` restored.
+        Fitted: ``goals_``, ``sigmas_``, ``graph_``, ``fast_`` and ``estimators_`` restored;
+        ``metadata_`` is the dict given to :func:`save_skill` (``{}`` when absent).
 
     Raises
     ------
@@ -426,5 +510,9 @@ def _build(Skill, header: dict, arrays: dict, path: Path):
             UserWarning,
             stacklevel=3,
         )
+    md = header.get("metadata", {})
+    if not isinstance(md, dict):
+        raise SkillFileError(f"{path}: 'metadata' is a {type(md).__name__}, not a JSON object")
+    skill.metadata_ = md
     skill._build_runtime()
     return skill

@@ -96,6 +96,9 @@ class Skill:
     layout_ : list of (str, int)
         Channel order and widths of the flat observation vector.
     n_features_per_node_ : list of int
+    metadata_ : dict
+        Free-form JSON stored with the skill by :func:`learning.io.save_skill` (``{}`` after
+        ``fit``; restored by :func:`learning.io.load_skill`).
     """
 
     def __init__(
@@ -200,6 +203,7 @@ class Skill:
         shared = _selection(self.shared_features, "shared_features")
         self.mp_library_ = mp_library
         self.shared_features_ = shared
+        self.metadata_ = {}
         used = []
         for demo in demos:
             for lab in demo.label_sequence():

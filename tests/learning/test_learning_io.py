@@ -132,3 +132,73 @@ def test_disallowed_estimator_type_is_rejected(saved, tmp_path):
     p = _rewrite_header(saved, tmp_path / "e.npz", change)
     with pytest.raises(SkillFileError, match="not allowed"):
         load_skill(p)
+
+
+# --------------------------------------------------------------------------- metadata, overwrite
+
+
+def test_metadata_round_trips_as_json(tmp_path, branching_demos, library):
+    skill = Skill(classifier="lr").fit(branching_demos, library)
+    md = {
+        "library": {"hand": ["open", "close"], "spaces": {"0": "task"}},
+        "summary": {"n_demos": np.int64(6), "accuracy": np.float64(0.975), "w": np.arange(3)},
+        "note": None,
+        "ok": True,
+    }
+    loaded = load_skill(save_skill(skill, tmp_path / "m.npz", metadata=md))
+    assert loaded.metadata_ == {
+        "library": {"hand": ["open", "close"], "spaces": {"0": "task"}},
+        "summary": {"n_demos": 6, "accuracy": 0.975, "w": [0, 1, 2]},
+        "note": None,
+        "ok": True,
+    }
+    # a reloaded skill keeps its metadata when saved again
+    again = load_skill(save_skill(loaded, tmp_path / "m2.npz"))
+    assert again.metadata_ == loaded.metadata_
+    assert load_skill(save_skill(skill, tmp_path / "none.npz")).metadata_ == {}
+
+
+@pytest.mark.parametrize(
+    "bad, match",
+    [
+        ([1, 2], "must be a dict"),
+        ({1: "x"}, "key 1 is not a str"),
+        ({"a": {"b": float("nan")}}, r"metadata\['a'\]\['b'\]: non-finite"),
+        ({"a": [object()]}, r"metadata\['a'\]\[0\]: object cannot"),
+    ],
+)
+def test_non_json_metadata_is_refused_before_writing(tmp_path, saved, bad, match):
+    from learning.errors import LearningTypeError
+
+    skill = load_skill(saved)
+    with pytest.raises(LearningTypeError, match=match):
+        save_skill(skill, tmp_path / "x.npz", metadata=bad)
+    assert not (tmp_path / "x.npz").exists()
+
+
+def test_save_refuses_to_overwrite_unless_asked(tmp_path, saved):
+    skill = load_skill(saved)
+    before = saved.read_bytes()
+    with pytest.raises(SkillFileError, match="exists; pass overwrite=True"):
+        save_skill(skill, saved, metadata={"x": 1})
+    assert saved.read_bytes() == before
+    assert load_skill(save_skill(skill, saved, metadata={"x": 1}, overwrite=True)).metadata_ == {
+        "x": 1
+    }
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.npz"]  # no temporary left
+
+
+def test_save_to_a_missing_folder_is_a_skill_file_error(tmp_path, saved):
+    with pytest.raises(SkillFileError, match="cannot write skill file"):
+        save_skill(load_skill(saved), tmp_path / "no" / "such" / "dir" / "s.npz")
+
+
+def test_suffix_is_appended(tmp_path, saved):
+    p = save_skill(load_skill(saved), tmp_path / "plain")
+    assert p == tmp_path / "plain.npz" and p.is_file()
+
+
+def test_metadata_that_is_not_an_object_is_named(saved, tmp_path):
+    p = _rewrite_header(saved, tmp_path / "md.npz", lambda h, a: h.update(metadata=[1]))
+    with pytest.raises(SkillFileError, match="'metadata' is a list"):
+        load_skill(p)
