@@ -5,7 +5,8 @@ A line that is not a JSON object is answered with an error reply, never a droppe
 The server runs in one daemon thread and hands every request to ``handler(cmd) -> dict``; the
 handler must be thread-safe (the control loop runs in another thread) and return quickly.
 
-The socket file is created with mode 0600 (only its owner may command the arm). A socket path
+The socket file is created with mode 0660 (its owner and group — `wamcan` under the systemd
+unit — may command the arm, nobody else). A socket path
 that already exists is refused if a server answers there, and replaced if it is stale (a dead
 daemon's left-over file); a path that exists and is not a socket is never touched.
 """
@@ -68,7 +69,7 @@ class ControlSocket:
                 raise ConfigurationError(f"socket path {str(p)!r} is in use by a running daemon")
             p.unlink()
         s = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-        old = os.umask(0o177)
+        old = os.umask(0o117)
         try:
             s.bind(str(p))
         except OSError as exc:
