@@ -79,8 +79,9 @@ def test_the_skill_runs_its_mps_in_order_and_ends_at_the_last_goal(arm, skill):
     assert st["sequence"] == ["out", "over"], st
     assert st["done"]
     goal_b = np.asarray(skill.goals_["over"])
-    T = a.dynamics.tool_pose(a.wam.update().q)
-    assert np.linalg.norm(T[:3, 3] - goal_b) < 0.02  # the attractor's tolerance scale
+    # the tool of the last tick; the steady-state error of the attractor (stiffness
+    # D·gain = 450 N/m against the model error of the simulated arm) is a few mm
+    assert np.linalg.norm(play.block.tool_position - goal_b) < 0.015
     assert summary["missed_replies"] == 0
     # the session ended with the arm stopped: every arm puck IDLE
     assert all(m == 0 for m in a.server.arm_modes())
@@ -97,7 +98,7 @@ def test_play_commands_are_refused_in_the_wrong_state_and_pause_holds(arm, skill
             assert play.command({"cmd": "start"})["ok"]
         if st.tick == 400:
             assert play.command({"cmd": "pause"})["ok"]
-        if st.tick == 450:
+        if st.tick == 650:  # 0.5 s after the pause: the PID has caught the moving arm
             positions["paused"] = st.q.copy()
         if st.tick == 950:
             positions["later"] = st.q.copy()
@@ -111,7 +112,7 @@ def test_play_commands_are_refused_in_the_wrong_state_and_pause_holds(arm, skill
     session = Session(a.wam, ModeSwitch(play), a.clock(), activate_timeout=10.0,
                       on_tick=on_tick)
     session.run()
-    # paused: the arm holds (joint PID) — 1 s later it is where it was, within a mrad
+    # paused: the arm holds (joint PID with integrator) — 0.6 s later it is where it was
     assert np.max(np.abs(positions["later"] - positions["paused"])) < 2e-3
     assert play.status()["state"] == "stopped"
     assert play.status()["sequence"][0] == "out"

@@ -13,7 +13,8 @@ fingers are moved to its learned hand goal). Commands::
 
 The arm is never left powered without a controller: holding is a joint PID + gravity, and the
 session that runs this mode puts every puck IDLE when it ends. The skill is *done* once its
-last MP (a node without successors) has been active for ``final_hold`` seconds; with
+last MP (a node without successors) has been active and settled at its goal for
+``final_hold`` seconds; with
 ``quit_when_done`` the session then ends.
 """
 
@@ -50,7 +51,9 @@ class PlayMode(Mode):
     autostart : bool
         Start the skill on the first tick.
     final_hold : float
-        Seconds the last MP must be active before the skill counts as done.
+        Seconds the last MP must have been active and settled (its controller within
+        ``done_tolerance`` m of the goal position and ``10 · done_tolerance`` rad of the goal
+        orientation) before the skill counts as done.
     quit_when_done : bool
         Ask the session to end once done.
     max_seconds : float or None
@@ -61,6 +64,8 @@ class PlayMode(Mode):
     stats : callable, optional
         ``stats() -> dict`` for ``status`` (the loop's tick statistics).
     controller_options : dict, optional
+    done_tolerance : float
+        [m]; see ``final_hold``.
     """
 
     name = "play"
@@ -70,7 +75,8 @@ class PlayMode(Mode):
                  autostart: bool = False, final_hold: float = 2.0,
                  quit_when_done: bool = False, max_seconds: float | None = None,
                  hand_every: int = 25, stats: Callable[[], dict[str, Any]] | None = None,
-                 controller_options: Mapping[str, Any] | None = None) -> None:
+                 controller_options: Mapping[str, Any] | None = None,
+                 done_tolerance: float = 0.01) -> None:
         self.block = SkillBlock(skill, dynamics, library=library, on_switch=self._on_switch,
                                 tracker=tracker, controller_options=controller_options)
         self.skill = skill
@@ -95,6 +101,8 @@ class PlayMode(Mode):
         self.hand_errors = 0
         self._pending_hand: list[tuple[str, Any]] = []
         self.runs = 0
+        self.quit_requested = False
+        self.done_tolerance = float(done_tolerance)
 
     # ---------------------------------------------------------------- control thread
     def enter(self, state: ControlState) -> None:
@@ -141,7 +149,10 @@ class PlayMode(Mode):
                     self._hold_here(state)
         if self.state == "running":
             tau = self.block.update(state)
-            if self.block.terminal:
+            c = self.block.controller
+            settled = c is not None and (c.position_error < self.done_tolerance
+                                         and c.orientation_error < 10 * self.done_tolerance)
+            if self.block.terminal and settled:
                 if self._terminal_since is None:
                     self._terminal_since = self._t
                 elif not self.done and self._t - self._terminal_since >= self.final_hold:
@@ -159,7 +170,9 @@ class PlayMode(Mode):
             return tau
         return self.hold.update(state)
 
-    quit_requested = False
+    def exit(self) -> None:
+        if self.state in ("running", "paused"):
+            self.state = "stopped"
 
     def after_tick(self, state: ControlState) -> None:
         if self._pending_hand and self.hand is not None:
