@@ -20,7 +20,8 @@ The original exception, where there is one, is kept in the ``from`` chain.
      ├── DiscoveryError                the pucks found do not make a robot the driver knows
      ├── SafetyFault                   the safety puck faulted or E-stopped; ``reason`` says why
      ├── WatchdogError                 the control loop stopped the arm (missed replies, late ticks)
-     └── ControlError(ValueError)      a controller produced an unusable command (NaN, wrong shape)
+     ├── ControlError(ValueError)      a controller produced an unusable command (NaN, wrong shape)
+     └── RecordingError(ValueError)    a recording file that cannot be read (not MCAP, bad field)
 
 ``SafetyFault`` and ``WatchdogError`` are raised to the caller of the control loop after the
 arm has been put in a safe state (zero torque, MODE IDLE).
@@ -36,6 +37,7 @@ __all__ = [
     "DiscoveryError",
     "ProtocolError",
     "PuckTimeoutError",
+    "RecordingError",
     "SafetyFault",
     "UnsupportedPropertyError",
     "WakeError",
@@ -122,3 +124,7 @@ class WatchdogError(WamError):
 
 class ControlError(WamError, ValueError):
     """A control block produced an unusable command (NaN, infinite or misshapen torques)."""
+
+
+class RecordingError(WamError, ValueError):
+    """A recording file that is not a readable wamctl MCAP (names the file and the topic/field)."""

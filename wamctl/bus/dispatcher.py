@@ -15,6 +15,8 @@ it sends (:meth:`Dispatcher.expect`), sends, and waits for all of them with one 
 * :meth:`Dispatcher.inline` lets one thread (the control loop) read the bus itself while it
   runs: its waits pump the socket directly, with no thread hand-off; frames for other threads'
   waiters are still routed.
+* :meth:`Dispatcher.set_tap` installs one callback that sees every frame sent and received
+  (the recorder's hook); unset, it costs one ``is not None`` check per frame.
 * If the reader thread dies (server gone, socket closed), every pending wait and every later
   call raises :class:`~wamctl.errors.BusError`, with the transport's exception chained. It never
   dies silently and never leaves a caller hanging.
@@ -189,6 +191,7 @@ class Dispatcher:
         self._inline_requested = False
         self._background_may_read = threading.Event()
         self._background_may_read.set()
+        self._tap: Callable[[float, can.Message, str], None] | None = None
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)
         self._thread.start()
 
@@ -266,6 +269,8 @@ class Dispatcher:
 
     def _route(self, msg: can.Message) -> None:
         self.frames_received += 1
+        if self._tap is not None:
+            self._tap(time.monotonic(), msg, "rx")
         if msg.is_error_frame:
             self._on_error_frame(msg)
             return
@@ -321,6 +326,16 @@ class Dispatcher:
                     if not ws:
                         del self._waiters[key]
 
+    def set_tap(self, fn: Callable[[float, can.Message, str], None] | None) -> None:
+        """See every frame: ``fn(t, msg, direction)`` for each frame sent and received.
+
+        ``t`` is ``time.monotonic()`` (s) when the dispatcher handled the frame, ``direction``
+        ``"tx"`` (after a successful send, in the sending thread) or ``"rx"`` (in whichever
+        thread reads the bus: the reader thread or the inline control thread). ``fn`` must be
+        cheap and must not raise (it runs inside the receive path). ``None`` removes the tap.
+        """
+        self._tap = fn
+
     def on_event(self, callback: Callable[[BusEvent], None]) -> None:
         """Call ``callback(event)`` from the reader thread for every bus event."""
         with self._lock:
@@ -370,6 +385,8 @@ class Dispatcher:
             raise BusError(
                 f"send of {msg.arbitration_id:#05x} failed: {type(exc).__name__}: {exc}"
             ) from exc
+        if self._tap is not None:
+            self._tap(time.monotonic(), msg, "tx")
 
     def request(
         self,
