@@ -29,6 +29,7 @@ SUBCOMMANDS = (
     "teach",
     "learn",
     "playback",
+    "record",
     "sim",
 )
 
