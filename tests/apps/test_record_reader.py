@@ -75,8 +75,8 @@ def test_load_demonstration_labels_and_channels(demo_file):
 
 def test_load_demonstration_decimates_and_names(demo_file):
     d = load_demonstration(demo_file, every=4, name="trial")
-    # ticks 50..400 in the span, every 4th from the start (50, 54, ...), those from 0.2 s kept
-    assert d.name == "trial" and d.n_samples == 75 and d.time[0] == pytest.approx(0.2)
+    # ticks 50..400 in the span, every 4th from the start (50, 54, ...), those from 0.2 s kept (102, ...)
+    assert d.name == "trial" and d.n_samples == 75 and d.time[0] == pytest.approx(0.204)
     assert np.allclose(np.diff(d.time), 0.008)
     assert d.label_sequence() == ["reach", "grasp"]
     with pytest.raises(RecordingError, match="every"):
