@@ -1,22 +1,23 @@
-"""``wamctl demo``: the whole stack, end to end, on the simulated WAM.
+"""``wamctl demo``: the day's work of a WAM lab, end to end, on the simulated arm.
 
-Simulated WAM + BarrettHand (MuJoCo, ``pick_place`` scene) on the other side of the CAN
-protocol → connect (discovery, wake, zero, activate) → gravity compensation → hand HI /
-close / open → a scripted teacher records demonstrations of a 3-MP pick-and-place task
-(goal noise, early switches) through the real driver and control loop → the paper's method
-learns goals, a global sequence graph and SVM transitions → the skill is saved and loaded
-back → the loaded skill runs in the control loop from the start position.
+Simulated WAM + BarrettHand (MuJoCo, scene ``pick_place``, lockstep, in this process) on the
+other side of the CAN protocol:
 
-Without ``--bus`` the emulator runs in this process, in lockstep (``--sim`` is implied). With
-``--bus remote:ws://127.0.0.1:PORT/`` it drives ``wamctl sim serve --lockstep --scene
-pick_place`` in another process (the demo needs a lockstep simulator: it pauses between its
-control runs, e.g. while learning, which a real-time arm would take as a heartbeat fault).
+1. connect (discovery, wake, zero, activate) and float the arm in gravity compensation;
+2. **teach**: the teach mode records MCAP demonstrations while the simulator's virtual human
+   pushes the gravity-compensated arm inside the physics and presses the keys — the cube is
+   grasped at A, carried and put down at B (goals perturbed, early switches, as people do);
+3. **learn** on those files (attractor goals, global sequence graph, SVM per node,
+   leave-one-out accuracy); the skill file is written and read back;
+4. **play**: the cube back at A, the loaded skill runs in the 500 Hz control loop;
+5. the scene's ground truth judges where the cube ended.
 
-``--quick``: 3 demonstrations instead of 6. ``--out DIR``: where the skill file goes (default
-a new temporary directory). ``--json``: one JSON object (``pucks``, ``gravity_comp``,
-``hand``, ``teach``, ``learn`` (``goal_errors_m`` paper vs ``mean_baseline``, ``graph``),
-``skill_file``, ``reproduce`` (``sequence``, ``switches``, ``final_error_m``), ``timings``,
-``loop`` (``ticks``, ``late_ticks``, ``missed_replies``)).
+It prints where the files are. ``--json`` prints one object with ``recordings`` (MCAP
+paths), ``skill`` (path), ``sequence_ok`` (the reproduced MP sequence is the taught one),
+``object_final_error_m`` (ground-truth distance of the cube from its taught goal), and the
+details of every step. ``--quick`` teaches 3 demonstrations instead of 4. With the same
+``--seed`` two runs give the same numbers. Exit code 0 when the sequence is right and the
+cube is within 5 cm of its goal, 1 otherwise.
 """
 
 from __future__ import annotations
@@ -31,117 +32,91 @@ from wamctl.errors import ConfigurationError
 
 __all__ = ["register", "run"]
 
+#: The cube counts as placed within this distance of its goal [m].
+PLACED_M = 0.05
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
-        "demo", help="simulated WAM → teach → learn → reproduce, end to end",
+        "demo", help="simulated WAM: teach by pushing → learn → play, end to end",
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--quick", action="store_true", help="a shorter run (3 demonstrations)")
+    p.add_argument("--quick", action="store_true", help="3 demonstrations instead of 4")
     p.add_argument("--demos", type=int, default=None, metavar="N",
-                   help="number of demonstrations (default 6, --quick 3)")
+                   help="number of demonstrations (default 4, --quick 3)")
     p.add_argument("--out", default=None, metavar="DIR",
-                   help="directory for the learned skill file (default: a new temp dir)")
+                   help="directory for the recordings and the skill (default: a new temp dir)")
+    p.add_argument("--classifier", default="svm", choices=("svm", "lr", "klr", "ivm", "gmm"))
+    p.add_argument("--graph", default="global", choices=("global", "local", "full"))
     add_wake_argument(p)
     add_bus_arguments(p, sim_default_lockstep=True)
     p.set_defaults(func=run, scene="pick_place")
-
-
-def _progress(args: argparse.Namespace):
-    if args.json:
-        return None
-
-    def say(step: str, out: dict[str, Any]) -> None:
-        line = _STEP_LINES[step](out)
-        sys.stdout.write(line + "\n")
-        sys.stdout.flush()
-
-    return say
 
 
 def _mm(x: float) -> str:
     return f"{x * 1e3:.1f} mm"
 
 
-def _line_connect(o):
-    ids = " ".join(f"{p['id']}:{p['role']}" for p in o["pucks"])
-    return f"1. connect: {o['robot']}, {len(o['pucks'])} pucks [{ids}], zeroed, activated"
-
-
-def _line_gc(o):
-    g = o["gravity_comp"]
-    return f"2. gravity compensation {g['seconds']:.1f} s: tool drift {_mm(g['tool_drift_m'])}"
-
-
-def _line_hand(o):
-    h = o["hand"]
-    if not h:
-        return "3. hand: none"
-    c, op = h["closed"], h["opened"]
-    return (f"3. hand: HI, closed fingers {c['radians'][:3]} rad SG {c['strain'][:3]}, "
-            f"opened {op['radians'][:3]} rad")
-
-
-def _line_teach(o):
-    t = o["teach"]
-    fr = ", ".join("/".join(f"{f:.0%}" for f in fs) for fs in t["switch_fractions"])
-    return (f"4. teach: {t['demonstrations']} demonstrations of {' → '.join(t['sequences'][0])} "
-            f"({t['samples']} samples, {t['sim_seconds']:.1f} s simulated); early switches at {fr}")
-
-
-def _line_learn(o):
-    lines = ["5. learn (global graph, SVM): goal error  paper method | end-point mean"]
-    for lab, v in o["learn"]["per_mp"].items():
-        paper, mean = _mm(v["error_paper_m"]), _mm(v["error_mean_baseline_m"])
-        lines.append(f"     {lab:<8} {paper:>9} | {mean:>9}")
-    g = o["learn"]["graph"]
-    lines.append(f"   graph: nodes {g['nodes']}, edges {g['edges']}")
-    return "\n".join(lines)
-
-
-def _line_save(o):
-    f = o["skill_file"]
-    return f"6. skill saved to {f['path']} ({f['bytes']} bytes) and loaded back"
-
-
-def _line_reproduce(o):
-    r = o["reproduce"]
-    sw = ", ".join(f"{s['mp']} @ {s['t_s']:.2f} s" for s in r["switches"])
-    ok = "matches" if r["sequence_matches"] else "DIFFERS from"
-    return (f"7. reproduce (loaded skill in the control loop): {sw}; sequence {ok} the "
-            f"demonstrations; final tool error {_mm(r['final_error_m'])}")
-
-
-_STEP_LINES = {"connect": _line_connect, "gravity_comp": _line_gc, "hand": _line_hand,
-               "teach": _line_teach, "learn": _line_learn, "save_load": _line_save,
-               "reproduce": _line_reproduce}
+def _line(step: str, o: dict[str, Any]) -> str:
+    if step == "connect":
+        return f"1. connect: {o['robot']}, {len(o['pucks'])} pucks, zeroed"
+    if step == "gravity_comp":
+        g = o["gravity_comp"]
+        return f"2. gravity compensation {g['seconds']:.1f} s: tool drift {_mm(g['tool_drift_m'])}"
+    if step == "teach":
+        t = o["teach"]
+        return (f"3. teach: the virtual human pushed the floating arm through "
+                f"{' → '.join(t['taught_sequence'])} {t['demonstrations']} times "
+                f"({t['sim_seconds']:.0f} s simulated); recordings:\n"
+                + "\n".join(f"     {f}" for f in o["recordings"]))
+    if step == "learn":
+        lr = o["learn"]
+        errs = ", ".join(f"{k} {_mm(v)}" for k, v in lr["goal_error_m"].items())
+        loo = lr["loo"] or {}
+        acc = loo.get("mean_accuracy")
+        return (f"4. learn: goal errors vs the true goals: {errs}\n"
+                f"   graph {len(lr['graph']['nodes'])} nodes; leave-one-out accuracy "
+                f"{'n/a' if acc is None else f'{acc:.3f}'}; skill: {o['skill']}")
+    if step == "play":
+        p = o["play"]
+        return (f"5. play: {' → '.join(p['sequence'])} ({p['sim_seconds']:.0f} s simulated); "
+                f"cube ended {_mm(o['object_final_error_m'])} from its goal at B")
+    return step
 
 
 def run(args: argparse.Namespace) -> int:
-    from wamctl.demo_pipeline import DemoOptions, run_pipeline
+    from wamctl.demo import DemoOptions, run_demo
 
     if args.bus is None:
         args.sim = True
-    if args.sim and not args.lockstep:
+    if not args.sim:
+        raise ConfigurationError("wamctl demo runs the simulator in this process: drop --bus "
+                                 "(or give --sim)")
+    if not args.lockstep:
         raise ConfigurationError("wamctl demo needs the lockstep simulator")
-    n = args.demos if args.demos is not None else (3 if args.quick else 6)
-    if n < 1:
-        raise ConfigurationError("--demos must be >= 1")
-    opts = DemoOptions(n_demos=n, seed=args.seed, out_dir=args.out,
-                       hand=not getattr(args, "no_hand", False))
+    if getattr(args, "no_hand", False):
+        raise ConfigurationError("wamctl demo picks a cube: it needs the hand (drop --no-hand)")
+    n = args.demos if args.demos is not None else (3 if args.quick else 4)
+    if n < 2:
+        raise ConfigurationError("--demos must be >= 2")
+    opts = DemoOptions(n_demos=n, seed=args.seed, out_dir=args.out, graph=args.graph,
+                       classifier=args.classifier)
+
+    def say(step: str, out: dict[str, Any]) -> None:
+        if not args.json:
+            sys.stdout.write(_line(step, out) + "\n")
+            sys.stdout.flush()
+
     with bus_session(args) as session:
-        result = run_pipeline(session.dispatcher, options=opts,
-                              wake_settle=wake_settle(args, session), report=_progress(args))
-        result["bus"] = session.spec
+        result = run_demo(session.dispatcher, session.server, options=opts,
+                          wake_settle=wake_settle(args, session), report=say)
     result["seed"] = args.seed
-    result["quick"] = bool(args.quick)
-    r, lp, tm = result["reproduce"], result["loop"], result["timings"]
-    text = (f"8. summary: {'OK' if r['sequence_matches'] else 'FAILED'} — "
-            f"learned {len(result['learn']['per_mp'])} MP goals from {n} demonstrations "
-            f"(mean error {_mm(result['learn']['mean_error_paper_m'])} vs "
-            f"{_mm(result['learn']['mean_error_mean_baseline_m'])} for the end-point mean), "
-            f"reproduced {' → '.join(r['sequence'])}, final error {_mm(r['final_error_m'])}; "
-            f"{lp['ticks']} ticks, {lp['late_ticks']} late, {lp['missed_replies']} missed replies, "
-            f"{result['sim_seconds']:.0f} s simulated in {tm['total_s']:.1f} s")
+    ok = result["sequence_ok"] and result["object_final_error_m"] < PLACED_M
+    lp, tm = result["loop"], result["timings"]
+    text = (f"6. {'OK' if ok else 'FAILED'}: reproduced sequence "
+            f"{'matches' if result['sequence_ok'] else 'DIFFERS from'} the taught one, cube "
+            f"{_mm(result['object_final_error_m'])} from its goal; {lp['ticks']} ticks, "
+            f"{lp['late_ticks']} late, {lp['missed_replies']} missed replies, "
+            f"{tm['total_s']:.1f} s in all\n   files in {result['out_dir']}")
     emit(args, result, text)
-    return 0 if r["sequence_matches"] else 1
+    return 0 if ok else 1
