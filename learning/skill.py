@@ -26,6 +26,7 @@ thread does no dictionary work.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 
 import numpy as np
 from sklearn.base import BaseEstimator, clone
@@ -36,18 +37,22 @@ from .demonstration import Demonstration, MPLibrary, _selection
 from .errors import DemonstrationError, LearningTypeError, LearningValueError, NotFittedError
 from .features import goal_distance, learn_sigma
 from .goals import fit_attractor_goals, goal_last_sample, goal_mean_end_points, learn_goals
-from .graph import full_graph, global_graph, local_graph
+from .graph import SequenceGraph, full_graph, global_graph, local_graph
 from .transitions import (
+    ConstantClassifier,
+    DecisionState,
     FastClassifier,
     compile_fast,
-    constant_fast,
+    decision_state,
+    estimator_from_state,
     fast_from_arrays,
+    fast_from_state,
     make_estimator,
     node_training_pieces,
     subsample_indices,
 )
 
-__all__ = ["GOAL_METHODS", "GRAPHS", "Skill", "SkillRunner"]
+__all__ = ["GOAL_METHODS", "GRAPHS", "NodeState", "Skill", "SkillRunner", "SkillState"]
 
 GRAPHS = ("global", "local", "full")
 GOAL_METHODS = ("paper", "attractor", "mean", "last")
@@ -211,6 +216,7 @@ class Skill:
                     used.append(lab)
         order = [lab for lab in mp_library.labels if lab in used]
         self.layout_ = self._make_layout(demos, order, shared)
+        self._set_table(order)
         segs_per_demo = [demo.segments() for demo in demos]
 
         # 1. goals and Σ
@@ -274,10 +280,7 @@ class Skill:
                 )
                 est = self._fit_estimator(X, y)
             self.estimators_.append(est)
-            if isinstance(est, _Constant):
-                self.fast_.append(constant_fast(est.label, len(cols)))
-            else:
-                self.fast_.append(compile_fast(est))
+            self.fast_.append(compile_fast(est))
         self._build_runtime()
         return self
 
@@ -294,7 +297,7 @@ class Skill:
         idx = subsample_indices(y, self.max_samples_per_node, self.random_state)
         X, y = X[idx], y[idx]
         if np.unique(y).size < 2:
-            return _Constant(int(y[0]))
+            return ConstantClassifier(int(y[0]), X.shape[1])
         if isinstance(self.classifier, str):
             est = make_estimator(
                 self.classifier, self.random_state, **(self.classifier_params or {})
@@ -338,18 +341,29 @@ class Skill:
                         f"channel {ch!r} has {w} columns in demonstrations[{d}] but "
                         f"{widths[ch]} in an earlier one"
                     )
-        # columns of the feature table, per MP (None = shared)
+        return [(ch, widths[ch]) for ch in names]
+
+    def _set_table(self, order) -> None:
+        """Columns of the feature table per MP (``None``: the shared features), from the layout.
+
+        Per MP in ``order``: its goal-distance feature (if it has one), then its own feature
+        channels; then the shared channels.
+        """
+        widths = dict(self.layout_)
+
+        def width(selection) -> int:
+            return sum(widths[ch] if dims is None else len(dims) for ch, dims in selection)
+
         self._table_order_ = list(order)
         self._table_cols_ = {}
         c = 0
         for lab in order:
-            mp = lib[lab]
-            n_cols = (1 if mp.goal_distance else 0) + demos[0].select(mp.feature_channels).shape[1]
+            mp = self.mp_library_[lab]
+            n_cols = (1 if mp.goal_distance else 0) + width(mp.feature_channels)
             self._table_cols_[lab] = list(range(c, c + n_cols))
             c += n_cols
-        n_sh = demos[0].select(shared).shape[1]
+        n_sh = width(self.shared_features_)
         self._table_cols_[None] = list(range(c, c + n_sh))
-        return [(ch, widths[ch]) for ch in names]
 
     def _columns(self, mps) -> list[int]:
         """Columns of the feature table that feed a node with input MPs ``mps``.
@@ -481,18 +495,236 @@ class Skill:
         """A new :class:`SkillRunner` (own buffers; one per thread)."""
         return SkillRunner(self, start_node)
 
+    # ------------------------------------------------------------------ state
+
+    def fitted_state(self) -> SkillState:
+        """Everything the fitted skill is made of, as plain data (what a skill file stores).
+
+        Every node's classifier is given as the numbers its decision needs
+        (:class:`~learning.transitions.DecisionState`); a classifier shared by several nodes
+        (the fully connected graph) is given once, later nodes refer to the first.
+
+        Returns
+        -------
+        SkillState
+        """
+        self._check_fitted()
+        nodes: list[NodeState | None] = []
+        first: dict[int, int] = {}
+        for n in range(self.graph_.n_nodes):
+            est = self.estimators_[n]
+            if self.fast_[n] is None:
+                nodes.append(None)
+                continue
+            inputs, nf = tuple(self.node_inputs_[n]), int(self.n_features_per_node_[n])
+            if id(est) in first:
+                nodes.append(NodeState(inputs, nf, same_as=first[id(est)]))
+                continue
+            first[id(est)] = n
+            nodes.append(NodeState(inputs, nf, decision_state(est)))
+        return SkillState(
+            params=self.get_params(),
+            mp_library=self.mp_library_,
+            shared_features=[(c, d) for c, d in self.shared_features_],
+            layout=list(self.layout_),
+            mp_order=list(self._table_order_),
+            goals=dict(self.goals_),
+            sigmas=dict(self.sigmas_),
+            graph=self.graph_,
+            nodes=nodes,
+            metadata=dict(getattr(self, "metadata_", {})),
+        )
+
+    @classmethod
+    def from_fitted_state(cls, state: SkillState) -> Skill:
+        """The fitted skill of a :class:`SkillState` (fast path and estimators rebuilt).
+
+        Raises
+        ------
+        LearningValueError, LearningTypeError
+            Naming the first inconsistent field.
+        """
+        known = set(cls().get_params())
+        params = dict(state.params)
+        unknown = sorted(set(params) - known, key=str)
+        if unknown:
+            raise LearningValueError(f"params: unknown Skill parameter {unknown[0]!r}")
+        skill = cls(**params)
+        if not isinstance(state.mp_library, MPLibrary):
+            raise LearningTypeError("mp_library must be an MPLibrary")
+        if not isinstance(state.graph, SequenceGraph):
+            raise LearningTypeError("graph must be a SequenceGraph")
+        lib = state.mp_library
+        skill.mp_library_ = lib
+        skill.shared_features_ = _selection(list(state.shared_features), "shared_features")
+        layout = []
+        for entry in state.layout:
+            ch, w = entry
+            if not isinstance(ch, str) or isinstance(w, bool) or not isinstance(w, int) or w < 1:
+                raise LearningValueError(f"layout: entry {entry!r} is not (channel, width >= 1)")
+            layout.append((ch, w))
+        skill.layout_ = layout
+        widths = dict(layout)
+        order = list(state.mp_order)
+        for lab in order:
+            if lab not in lib:
+                raise LearningValueError(f"mp_order: MP {lab!r} is not in the MP library")
+            mp = lib[lab]
+            sels = (mp.task_channels if mp.goal_distance else ()) + mp.feature_channels
+            for ch, dims in sels:
+                if ch not in widths:
+                    raise LearningValueError(f"layout: lacks channel {ch!r} of MP {lab!r}")
+                if dims is not None and max(dims, default=-1) >= widths[ch]:
+                    raise LearningValueError(
+                        f"layout: channel {ch!r} has {widths[ch]} columns, MP {lab!r} uses "
+                        f"column {max(dims)}"
+                    )
+        for ch, _ in skill.shared_features_:
+            if ch not in widths:
+                raise LearningValueError(f"layout: lacks shared channel {ch!r}")
+        skill._set_table(order)
+        need_goals = [lab for lab in order if lib[lab].goal_distance]
+        if set(state.goals) != set(need_goals) or set(state.sigmas) != set(need_goals):
+            raise LearningValueError(
+                f"goals: given for MPs {sorted(state.goals, key=str)}, the skill's goal MPs "
+                f"are {need_goals}"
+            )
+        skill.goals_, skill.sigmas_ = {}, {}
+        for lab in need_goals:
+            mp = lib[lab]
+            n_dims = sum(widths[c] if d is None else len(d) for c, d in mp.task_channels)
+            goal = np.asarray(state.goals[lab], dtype=float)
+            sigma = np.asarray(state.sigmas[lab], dtype=float)
+            if goal.shape != (n_dims,) or sigma.shape != (n_dims,):
+                raise LearningValueError(
+                    f"goals: goal/sigma of MP {lab!r} have shapes {goal.shape}/{sigma.shape}, "
+                    f"the MP has {n_dims} task dimensions"
+                )
+            if not np.all(np.isfinite(goal)) or not np.all(np.isfinite(sigma) & (sigma > 0)):
+                raise LearningValueError(
+                    f"goals: goal or sigma of MP {lab!r} is not finite/positive"
+                )
+            skill.goals_[lab], skill.sigmas_[lab] = goal, sigma
+        g = state.graph
+        for lab in g.nodes:
+            if lab not in order:
+                raise LearningValueError(f"graph: node MP {lab!r} is not in mp_order")
+        skill.graph_ = g
+        m = g.n_nodes
+        if len(state.nodes) != m:
+            raise LearningValueError(f"nodes: {len(state.nodes)} entries for a graph of {m} nodes")
+        skill.node_inputs_, skill.fast_ = [], []
+        skill.estimators_, skill.n_features_per_node_ = [], []
+        for n, ns in enumerate(state.nodes):
+            if ns is None:
+                mps = tuple(dict.fromkeys([g.nodes[n], *(g.nodes[j] for j in g.successors(n))]))
+                skill.node_inputs_.append(mps)
+                skill.n_features_per_node_.append(len(skill._columns(mps)))
+                skill.fast_.append(None)
+                skill.estimators_.append(None)
+                continue
+            where = f"nodes[{n}]"
+            for lab in ns.inputs:
+                if lab not in order:
+                    raise LearningValueError(f"{where}: input MP {lab!r} is not in mp_order")
+            nf = len(skill._columns(ns.inputs))
+            if ns.n_features != nf:
+                raise LearningValueError(
+                    f"{where}: declares {ns.n_features} features, its inputs give {nf}"
+                )
+            if ns.same_as is not None:
+                j = ns.same_as
+                if not (isinstance(j, int) and 0 <= j < n and skill.fast_[j] is not None):
+                    raise LearningValueError(f"{where}: same_as {j!r} is not an earlier node")
+                if skill.n_features_per_node_[j] != nf:
+                    raise LearningValueError(
+                        f"{where}: shares node {j}'s classifier, not its inputs"
+                    )
+                fast, est = skill.fast_[j], skill.estimators_[j]
+            else:
+                dec = ns.decision
+                if not isinstance(dec, DecisionState):
+                    raise LearningTypeError(f"{where}: decision is not a DecisionState")
+                try:
+                    dec.validate()
+                except LearningValueError as exc:
+                    raise LearningValueError(f"{where}: {exc}") from None
+                if dec.n_features != nf:
+                    raise LearningValueError(
+                        f"{where}: classifier expects {dec.n_features} features, the node has {nf}"
+                    )
+                if not set(int(c) for c in dec.classes) <= set(range(m)):
+                    raise LearningValueError(
+                        f"{where}: classifier decides nodes outside 0..{m - 1}"
+                    )
+                fast, est = fast_from_state(dec), estimator_from_state(dec)
+            skill.node_inputs_.append(tuple(ns.inputs))
+            skill.n_features_per_node_.append(nf)
+            skill.fast_.append(fast)
+            skill.estimators_.append(est)
+        if not isinstance(state.metadata, dict):
+            raise LearningTypeError("metadata must be a dict")
+        skill.metadata_ = dict(state.metadata)
+        skill._build_runtime()
+        return skill
+
 
 # ---------------------------------------------------------------------------------------------
 
 
-class _Constant:
-    """Stand-in estimator of a node whose training data has a single class."""
+@dataclass(eq=False)
+class NodeState:
+    """One node's classifier in a :class:`SkillState`.
 
-    def __init__(self, label: int) -> None:
-        self.label = label
+    Parameters
+    ----------
+    inputs : tuple of labels
+        The MPs whose features feed the classifier.
+    n_features : int
+    decision : DecisionState or None
+        The classifier (``None`` when ``same_as`` is given).
+    same_as : int or None
+        An earlier node whose classifier this node shares.
+    """
 
-    def predict(self, X):
-        return np.full(np.asarray(X).shape[0], self.label)
+    inputs: tuple
+    n_features: int
+    decision: DecisionState | None = None
+    same_as: int | None = None
+
+
+@dataclass(eq=False)
+class SkillState:
+    """A fitted :class:`Skill` as plain data (:meth:`Skill.fitted_state`).
+
+    Parameters
+    ----------
+    params : dict
+        ``Skill.get_params()``.
+    mp_library : MPLibrary
+    shared_features : list of (channel, dims or None)
+    layout : list of (channel, width)
+        Channels of the flat observation.
+    mp_order : list of labels
+        The MPs used, in feature-table order.
+    goals, sigmas : dict label -> ndarray, shape (n_task_dims,)
+    graph : SequenceGraph
+    nodes : list of NodeState or None
+        Per graph node; ``None`` for a node without successors.
+    metadata : dict
+        Free-form JSON.
+    """
+
+    params: dict
+    mp_library: MPLibrary
+    shared_features: list
+    layout: list
+    mp_order: list
+    goals: dict
+    sigmas: dict
+    graph: SequenceGraph
+    nodes: list
+    metadata: dict = field(default_factory=dict)
 
 
 class _NodeRuntime:

@@ -39,7 +39,7 @@ def test_skill_file_contains_no_pickles(tmp_path, branching_demos, library):
         for k in z.files:
             assert z[k].dtype != object
         header = json.loads(z["header"].tobytes())
-    assert header["format"] == FORMAT_NAME and header["version"] == 1
+    assert header["format"] == FORMAT_NAME and header["version"] == 2
 
 
 def _rewrite_header(src, dst, change):
@@ -124,13 +124,16 @@ def test_bad_json_header_is_named(saved, tmp_path):
         load_skill(tmp_path / "j.npz")
 
 
-def test_disallowed_estimator_type_is_rejected(saved, tmp_path):
+def test_disallowed_classifier_class_is_rejected(tmp_path, branching_demos, library):
+    from sklearn.svm import SVC
+
+    saved = save_skill(Skill(classifier=SVC(C=3.0)).fit(branching_demos, library), tmp_path / "c")
+
     def change(h, a):
-        node = next(n for n in h["nodes"] if n is not None)
-        node["estimator"]["type"] = "os.system"
+        h["params"]["classifier"]["estimator"]["class"] = "os.system"
 
     p = _rewrite_header(saved, tmp_path / "e.npz", change)
-    with pytest.raises(SkillFileError, match="not allowed"):
+    with pytest.raises(SkillFileError, match=r"e\.npz: params\.classifier: .*'os\.system' is not allowed"):
         load_skill(p)
 
 
@@ -200,5 +203,5 @@ def test_suffix_is_appended(tmp_path, saved):
 
 def test_metadata_that_is_not_an_object_is_named(saved, tmp_path):
     p = _rewrite_header(saved, tmp_path / "md.npz", lambda h, a: h.update(metadata=[1]))
-    with pytest.raises(SkillFileError, match="'metadata' is a list"):
+    with pytest.raises(SkillFileError, match=r"md\.npz: header\.metadata is a list"):
         load_skill(p)
