@@ -609,8 +609,17 @@ class Skill:
         for lab in g.nodes:
             if lab not in order:
                 raise LearningValueError(f"graph: node MP {lab!r} is not in mp_order")
-        skill.graph_ = g
         m = g.n_nodes
+        for name, idx in (
+            ("initial", list(g.initial)),
+            ("edges", [k for e in g.edges for k in e]),
+            ("walks", [k for w in g.walks for k in w]),
+        ):
+            if any(not 0 <= k < m for k in idx):
+                raise LearningValueError(f"graph: {name} refer to nodes outside 0..{m - 1}")
+        if any(len(w) == 0 for w in g.walks):
+            raise LearningValueError("graph: a walk is empty")
+        skill.graph_ = g
         if len(state.nodes) != m:
             raise LearningValueError(f"nodes: {len(state.nodes)} entries for a graph of {m} nodes")
         skill.node_inputs_, skill.fast_ = [], []

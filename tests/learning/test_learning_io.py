@@ -205,3 +205,33 @@ def test_metadata_that_is_not_an_object_is_named(saved, tmp_path):
     p = _rewrite_header(saved, tmp_path / "md.npz", lambda h, a: h.update(metadata=[1]))
     with pytest.raises(SkillFileError, match=r"md\.npz: header\.metadata is a list"):
         load_skill(p)
+
+
+def test_a_file_from_another_scikit_learn_version_loads_without_warning(saved, tmp_path, recwarn):
+    def change(h, a):
+        h["library_versions"] = {"numpy": "9.0", "scikit-learn": "99.0"}
+
+    p = _rewrite_header(saved, tmp_path / "other.npz", change)
+    a, b = load_skill(saved), load_skill(p)
+    assert not [w for w in recwarn.list if issubclass(w.category, UserWarning)]
+    rng = np.random.default_rng(3)
+    for n, est in enumerate(a.estimators_):
+        if est is not None:
+            X = rng.uniform(0, 1, (2000, a.n_features_per_node_[n]))
+            np.testing.assert_array_equal(b.estimators_[n].predict(X), est.predict(X))
+            np.testing.assert_array_equal(b.fast_[n].predict(X), est.predict(X))
+
+
+def test_file_stores_decision_numbers_not_estimator_internals(tmp_path, branching_demos, library):
+    skill = Skill(classifier="svm", standardize=True).fit(branching_demos, library)
+    path = save_skill(skill, tmp_path / "s.npz")
+    with np.load(path, allow_pickle=False) as z:
+        names = set(z.files)
+        header = json.loads(z["header"].tobytes())
+    node = next(n for n in header["nodes"] if n is not None)
+    dec = node["decision"]
+    assert dec["kind"] == "svc" and dec["estimator"] == "SVC"
+    assert set(dec["arrays"]) == {"support_vectors", "dual_coef", "intercept", "n_support"}
+    assert dec["params"]["kernel"] == "rbf" and dec["params"]["gamma"] > 0
+    assert dec["step_names"] == ["scale", "clf"] and dec["scaler"] is not None
+    assert not [k for k in names if k.endswith("_") or "/_" in k]  # no vars() of estimators
