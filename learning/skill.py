@@ -17,6 +17,10 @@ For the fully connected graph, history is not used at all (that is the baseline'
 node gets the same classifier, trained on every sample of every demonstration with the node
 active at that sample as its class, on the features of all MPs.
 
+State: :meth:`Skill.fitted_state` gives a fitted skill as plain data (:class:`SkillState`;
+each node's classifier as a :class:`~learning.transitions.DecisionState`) and
+:meth:`Skill.from_fitted_state` rebuilds it — the interface :mod:`learning.io` uses.
+
 :class:`SkillRunner` holds the active node and decides once per control tick with the fast
 numpy path. Observations are flat vectors laid out as ``Skill.layout_`` (a list of
 ``(channel, width)``; :meth:`Skill.observation` builds one from a mapping), so the control

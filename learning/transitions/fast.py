@@ -43,7 +43,7 @@ class FastClassifier:
     classes : ndarray, shape (n_classes,)
     n_features : int
     params : dict of str -> ndarray or float
-        Everything needed to rebuild the instance (used by :mod:`learning.io`).
+        Everything needed to rebuild the instance (:meth:`to_arrays`, :func:`fast_from_arrays`).
     """
 
     kind = "abstract"

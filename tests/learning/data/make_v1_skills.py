@@ -55,7 +55,7 @@ def probe_observations() -> np.ndarray:
     pts = np.array([GOALS[k] for k in (0, 1, 3, 2, 0)], dtype=float) + [1.0, 1.0, 1.0]
     pts[1:] -= 1.0
     t = np.linspace(0, 1, 100, endpoint=False)
-    path = np.concatenate([a + (b - a) * t[:, None] for a, b in zip(pts[:-1], pts[1:])])
+    path = np.concatenate([a + (b - a) * t[:, None] for a, b in zip(pts[:-1], pts[1:], strict=True)])
     return path + rng.normal(0, 0.01, path.shape)
 
 
