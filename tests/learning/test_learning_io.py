@@ -39,7 +39,7 @@ def test_skill_file_contains_no_pickles(tmp_path, branching_demos, library):
         for k in z.files:
             assert z[k].dtype != object
         header = json.loads(z["header"].tobytes())
-    assert header["format"] == FORMAT_NAME and header["version"] == 1
+    assert header["format"] == FORMAT_NAME and header["version"] == 2
 
 
 def _rewrite_header(src, dst, change):
@@ -124,13 +124,16 @@ def test_bad_json_header_is_named(saved, tmp_path):
         load_skill(tmp_path / "j.npz")
 
 
-def test_disallowed_estimator_type_is_rejected(saved, tmp_path):
+def test_disallowed_classifier_class_is_rejected(tmp_path, branching_demos, library):
+    from sklearn.svm import SVC
+
+    saved = save_skill(Skill(classifier=SVC(C=3.0)).fit(branching_demos, library), tmp_path / "c")
+
     def change(h, a):
-        node = next(n for n in h["nodes"] if n is not None)
-        node["estimator"]["type"] = "os.system"
+        h["params"]["classifier"]["estimator"]["class"] = "os.system"
 
     p = _rewrite_header(saved, tmp_path / "e.npz", change)
-    with pytest.raises(SkillFileError, match="not allowed"):
+    with pytest.raises(SkillFileError, match=r"e\.npz: params\.classifier: .*'os\.system' is not allowed"):
         load_skill(p)
 
 
@@ -200,5 +203,35 @@ def test_suffix_is_appended(tmp_path, saved):
 
 def test_metadata_that_is_not_an_object_is_named(saved, tmp_path):
     p = _rewrite_header(saved, tmp_path / "md.npz", lambda h, a: h.update(metadata=[1]))
-    with pytest.raises(SkillFileError, match="'metadata' is a list"):
+    with pytest.raises(SkillFileError, match=r"md\.npz: header\.metadata is a list"):
         load_skill(p)
+
+
+def test_a_file_from_another_scikit_learn_version_loads_without_warning(saved, tmp_path, recwarn):
+    def change(h, a):
+        h["library_versions"] = {"numpy": "9.0", "scikit-learn": "99.0"}
+
+    p = _rewrite_header(saved, tmp_path / "other.npz", change)
+    a, b = load_skill(saved), load_skill(p)
+    assert not [w for w in recwarn.list if issubclass(w.category, UserWarning)]
+    rng = np.random.default_rng(3)
+    for n, est in enumerate(a.estimators_):
+        if est is not None:
+            X = rng.uniform(0, 1, (2000, a.n_features_per_node_[n]))
+            np.testing.assert_array_equal(b.estimators_[n].predict(X), est.predict(X))
+            np.testing.assert_array_equal(b.fast_[n].predict(X), est.predict(X))
+
+
+def test_file_stores_decision_numbers_not_estimator_internals(tmp_path, branching_demos, library):
+    skill = Skill(classifier="svm", standardize=True).fit(branching_demos, library)
+    path = save_skill(skill, tmp_path / "s.npz")
+    with np.load(path, allow_pickle=False) as z:
+        names = set(z.files)
+        header = json.loads(z["header"].tobytes())
+    node = next(n for n in header["nodes"] if n is not None)
+    dec = node["decision"]
+    assert dec["kind"] == "svc" and dec["estimator"] == "SVC"
+    assert set(dec["arrays"]) == {"support_vectors", "dual_coef", "intercept", "n_support"}
+    assert dec["params"]["kernel"] == "rbf" and dec["params"]["gamma"] > 0
+    assert dec["step_names"] == ["scale", "clf"] and dec["scaler"] is not None
+    assert not [k for k in names if k.endswith("_") or "/_" in k]  # no vars() of estimators
