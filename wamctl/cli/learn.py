@@ -75,9 +75,7 @@ def run(args: argparse.Namespace) -> int:
     demos = _demos(args.demos, args.every)
     skill, report = train_skill(demos, library, graph=args.graph, classifier=args.classifier,
                                 seed=args.seed, loo=not args.no_loo)
-    if out.exists() and args.force:
-        out.unlink()
-    path = save_trained_skill(skill, out, library, report)
+    path = save_trained_skill(skill, out, library, report, overwrite=args.force)
     dot = report["graph"].pop("dot")
     if args.dot is not None:
         Path(args.dot).write_text(dot)

@@ -225,7 +225,11 @@ def run_demo(dispatcher: Any, server: Any, *, options: DemoOptions | None = None
             "seed": opts.seed, "teacher": "sim_bus.human.VirtualHuman"}
     teach = TeachMode(dyn, library, rec_dir, hand=hand, dispatcher=dispatcher, metadata=meta)
     switch = ModeSwitch(teach)
-    switch.mode = HandInitMode(dyn, hand, switch, teach)
+    # the arm starts folded in its home pose: it is brought to the task's start first (not a
+    # demonstration: nothing is recorded), then floats in gravity compensation for the human
+    to_start = MoveToMode(dyn, switch, teach, position=task.start,
+                          orientation=np.asarray(task.orientation))
+    switch.mode = HandInitMode(dyn, hand, switch, to_start)
     holder: dict[str, Any] = {}
     human = _human(task, world, opts.seed, holder)
 
@@ -265,9 +269,7 @@ def run_demo(dispatcher: Any, server: Any, *, options: DemoOptions | None = None
     skill, rep = train_skill(demos, library, graph=opts.graph, classifier=opts.classifier,
                              seed=opts.seed)
     skill_path = out_dir / "pick_place_skill.npz"
-    if skill_path.exists():
-        skill_path.unlink()  # this run's own output directory
-    save_trained_skill(skill, skill_path, library, rep)
+    save_trained_skill(skill, skill_path, library, rep, overwrite=True)  # the run's own dir
     loaded, loaded_lib = load_trained_skill(skill_path)
     truth = task.true_goals()
     goal_err = {name: float(np.linalg.norm(np.asarray(loaded.goals_[name])[:3] - truth[name]))

@@ -256,11 +256,11 @@ class MoveToMode(Mode):
     def __init__(self, dynamics: Any, switch: Any, then: Mode, *, position: Any,
                  orientation: Any = None, hand: Any = None, hand_action: str | None = None,
                  tolerance: float = 0.008, settle: float = 0.3, timeout: float = 20.0,
-                 gain: float = 2.0) -> None:
+                 gain: float = 5.0, angular_damping: float = 6.0) -> None:
         from wamctl.playback.controller import MPController
 
         self.controller = MPController(dynamics, position=position, orientation=orientation,
-                                       gain=gain)
+                                       gain=gain, angular_damping=angular_damping)
         self.switch = switch
         self.then = then
         self.hand = hand

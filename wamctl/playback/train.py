@@ -167,8 +167,9 @@ def _replay_accuracy(skill: Any, demo: Any) -> dict[str, Any]:
 
 
 def save_trained_skill(skill: Any, path: str | PathLike[str], library: MPLibraryFile,
-                       report: dict[str, Any] | None = None) -> Path:
-    """Write the skill with the library (and the training report) as metadata."""
+                       report: dict[str, Any] | None = None, *, overwrite: bool = False) -> Path:
+    """Write the skill with the library (and the training report) as metadata; an existing
+    file is replaced only with ``overwrite`` (the write is atomic either way)."""
     from learning.io import save_skill
 
     p = Path(path)
@@ -176,7 +177,7 @@ def save_trained_skill(skill: Any, path: str | PathLike[str], library: MPLibrary
         raise ConfigurationError(f"{p}: a skill file ends in .npz")
     meta = {"wamctl_library": library.to_dict(),
             "training": {k: v for k, v in (report or {}).items() if k != "graph"}}
-    return Path(save_skill(skill, p, metadata=meta))
+    return Path(save_skill(skill, p, metadata=meta, overwrite=overwrite))
 
 
 def load_trained_skill(path: str | PathLike[str]) -> tuple[Any, MPLibraryFile | None]:
