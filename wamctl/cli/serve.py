@@ -56,8 +56,11 @@ class Daemon:
         from wamctl.session.modes import HoldMode, refuse
 
         name = cmd.get("cmd")
-        if self.switch.pending is not None:
-            return refuse("a mode switch is in progress; try again")
+        if name in ("teach", "play", "hold"):
+            if self.switch.pending is not None:
+                return refuse("a mode switch is in progress; try again")
+            if getattr(self.switch.mode, "recording", False):
+                return refuse("a demonstration is being recorded: stop it first")
         try:
             if name == "teach":
                 return self._teach(cmd)
