@@ -130,6 +130,7 @@ class World:
         self.data: mujoco.MjData = mujoco.MjData(self.model)
         self._owner: int | None = None
         self._hand_hook = False
+        self._step_hooks: tuple[Callable[[World], None], ...] = ()
         self._bind_ids()
         self.scene.bind(self)
         self.reset()
@@ -158,6 +159,8 @@ class World:
         self._j2mp = np.ascontiguousarray(C.J2MP_WAM7W)
         self._j2mp_T = np.ascontiguousarray(self._j2mp.T)
         self._buf7 = np.empty(7)
+        self._v6 = np.empty(6)
+        self._tool_bid = int(m.body(C.TOOL_FRAME).id)
         # view onto mjData.warning[].number (cheap to poll; cached: d.warning is slow)
         self._warn_numbers = d.warning.number
         if self.has_hand:
@@ -245,7 +248,51 @@ class World:
         return float(self.model.opt.timestep)
 
     def _hooks_needed(self) -> bool:
-        return self.scene.needs_step_hook or self._hand_hook
+        return bool(self.scene.needs_step_hook or self._hand_hook or self._step_hooks)
+
+    def add_step_hook(self, fn: Callable[[World], None]) -> None:
+        """Call ``fn(world)`` after every physics step (after the hand and scene hooks).
+
+        The hook runs in the thread that steps the world (in lockstep with the in-process
+        ``sim:`` channel: the driver's control thread, inside its GET P), so it must be
+        cheap (µs) and must not block. What it writes (``xfrc_applied``, torques) acts on
+        the next step. Hooks run in the order they were added; adding one twice raises.
+
+        Parameters
+        ----------
+        fn : callable
+            ``fn(world) -> None``.
+
+        Raises
+        ------
+        ConfigurationError
+            ``fn`` is already a hook of this world, or not callable.
+        """
+        if not callable(fn):
+            raise ConfigurationError(f"step hook must be callable, got {fn!r}")
+        if any(h is fn or h == fn for h in self._step_hooks):
+            raise ConfigurationError(f"step hook {fn!r} is already added")
+        # a new tuple (not an in-place append): a stepping thread iterates a snapshot
+        self._step_hooks = (*self._step_hooks, fn)
+
+    def remove_step_hook(self, fn: Callable[[World], None]) -> None:
+        """Stop calling ``fn`` after each step.
+
+        Raises
+        ------
+        ConfigurationError
+            ``fn`` is not a hook of this world.
+        """
+        hooks = self._step_hooks
+        keep = tuple(h for h in hooks if not (h is fn or h == fn))
+        if len(keep) == len(hooks):
+            raise ConfigurationError(f"step hook {fn!r} is not added")
+        self._step_hooks = keep
+
+    @property
+    def step_hooks(self) -> tuple[Callable[[World], None], ...]:
+        """The user step hooks, in call order."""
+        return self._step_hooks
 
     def step(self, n: int = 1) -> None:
         """Advance ``n`` physics steps with the torques set so far (held).
@@ -279,6 +326,8 @@ class World:
                     self._torque_switch()
                 if self.scene.needs_step_hook:
                     self.scene.after_step(self)
+                for fn in self._step_hooks:
+                    fn(self)
         else:
             mujoco.mj_step(m, d, n)
         self._check()
@@ -434,22 +483,125 @@ class World:
         self.data.qacc_warmstart[:] = 0.0
         mujoco.mj_forward(self.model, self.data)
 
-    def apply_external_wrench(self, body: str, wrench: Any) -> None:
-        """Apply a world-frame wrench (force, torque) at a body's COM, held until changed.
+    def body_id(self, body: str | int) -> int:
+        """Return the MuJoCo id of a body (pass it instead of the name in per-step code).
+
+        Raises
+        ------
+        ConfigurationError
+            No body of that name (or id out of range).
+        """
+        if isinstance(body, (int, np.integer)):
+            if not 0 <= int(body) < self.model.nbody:
+                raise ConfigurationError(f"no body with id {body}")
+            return int(body)
+        try:
+            return int(self.model.body(body).id)
+        except KeyError:
+            raise ConfigurationError(f"no body named {body!r}") from None
+
+    def apply_external_wrench(self, body: str | int, wrench: Any,
+                              point: Any = None) -> None:
+        """Apply a world-frame wrench (force, torque) to a body, held until changed.
+
+        Written to ``xfrc_applied`` (MuJoCo applies it at the body's COM); with ``point``,
+        the force acts at that world point (the torque is shifted to the COM). Allocation
+        free for a float64 ``wrench`` of shape (6,) and an integer ``body``.
+
+        Parameters
+        ----------
+        body : str or int
+            Body name (e.g. ``"wam_tool"``, ``"bhand_palm"``, ``"bulb"``) or id
+            (:meth:`body_id`).
+        wrench : array_like, shape (6,)
+            (fx, fy, fz, tx, ty, tz) [N, N·m]; zeros to clear.
+        point : array_like, shape (3,), optional
+            World point where the force acts [m]; default the body's COM.
+        """
+        w = _as_vec(wrench, 6, "apply_external_wrench")
+        bid = self.body_id(body)
+        xf = self.data.xfrc_applied[bid]
+        xf[:] = w
+        if point is not None:
+            c = self.data.xipos[bid]
+            rx, ry, rz = point[0] - c[0], point[1] - c[1], point[2] - c[2]
+            fx, fy, fz = w[0], w[1], w[2]
+            xf[3] += ry * fz - rz * fy
+            xf[4] += rz * fx - rx * fz
+            xf[5] += rx * fy - ry * fx
+
+    # ------------------------------------------------------------------ ground truth
+    def tool_pose(self, out: np.ndarray | None = None) -> np.ndarray:
+        """True pose of the tool frame (``config.TOOL_FRAME``), world <- tool, (4, 4).
+
+        From the last forward pass (after :meth:`step`: the state at the start of the last
+        step, 1 ms old), like :meth:`body_pose`.
+
+        Parameters
+        ----------
+        out : ndarray, shape (4, 4), optional
+            Preallocated float64 output (its last row is written too).
+        """
+        return self.body_pose(self._tool_bid, out=out)
+
+    def body_velocity(self, body: str | int, out: np.ndarray | None = None) -> np.ndarray:
+        """True twist of a body's frame origin, world frame: (vx, vy, vz, wx, wy, wz).
+
+        Parameters
+        ----------
+        body : str or int
+        out : ndarray, shape (6,), optional
+
+        Returns
+        -------
+        ndarray, shape (6,)
+            Linear [m/s] then angular [rad/s] velocity (from the last forward pass).
+        """
+        bid = self.body_id(body)
+        if out is None:
+            out = np.empty(6)
+        v = self._v6
+        mujoco.mj_objectVelocity(self.model, self.data, mujoco.mjtObj.mjOBJ_BODY, bid, v, 0)
+        out[:3] = v[3:]
+        out[3:] = v[:3]
+        return out
+
+    def set_body_pose(self, body: str, position: Any, quat: Any = (1.0, 0.0, 0.0, 0.0)) -> None:
+        """Teleport a free body (e.g. the scene's ``"object"``) and stop it (ground truth).
+
+        Only this body's free-joint position and velocity change; then a forward pass.
 
         Parameters
         ----------
         body : str
-            Body name (e.g. ``"wam_tool"``, ``"bhand_palm"``, ``"bulb"``).
-        wrench : array_like, shape (6,)
-            (fx, fy, fz, tx, ty, tz) [N, N·m]; zeros to clear.
+            A body with a free joint.
+        position : array_like, shape (3,)
+            World position of the body frame [m].
+        quat : array_like, shape (4,)
+            Orientation (w, x, y, z), normalised here.
+
+        Raises
+        ------
+        ConfigurationError
+            Unknown body, or the body has no free joint.
         """
-        w = _as_vec(wrench, 6, "apply_external_wrench")
-        try:
-            bid = self.model.body(body).id
-        except KeyError:
-            raise ConfigurationError(f"no body named {body!r}") from None
-        self.data.xfrc_applied[bid] = w
+        bid = self.body_id(body)
+        m = self.model
+        jadr = int(m.body_jntadr[bid])
+        if jadr < 0 or m.jnt_type[jadr] != mujoco.mjtJoint.mjJNT_FREE:
+            raise ConfigurationError(f"body {body!r} has no free joint")
+        pos = _as_vec(position, 3, "set_body_pose position")
+        q = _as_vec(quat, 4, "set_body_pose quat")
+        n = float(np.linalg.norm(q))
+        if not math.isfinite(n) or n == 0.0:
+            raise ConfigurationError(f"set_body_pose: bad quaternion {quat!r}")
+        qa, va = int(m.jnt_qposadr[jadr]), int(m.jnt_dofadr[jadr])
+        d = self.data
+        d.qpos[qa:qa + 3] = pos
+        d.qpos[qa + 3:qa + 7] = q / n
+        d.qvel[va:va + 6] = 0.0
+        d.qacc_warmstart[va:va + 6] = 0.0
+        mujoco.mj_forward(m, d)
 
     # ------------------------------------------------------------------ hand
     def _need_hand(self) -> None:
@@ -529,6 +681,30 @@ class World:
         if out is None:
             return self._q_hand.copy()
         out[:] = self._q_hand
+        return out
+
+    def hand_joint_velocities(self, out: np.ndarray | None = None) -> np.ndarray:
+        """Hand joint velocities (truth), ``config.HAND_JOINT_NAMES`` order [rad/s], (8,)."""
+        self._need_hand()
+        if out is None:
+            return self._v_hand.copy()
+        out[:] = self._v_hand
+        return out
+
+    def finger_inner_angles(self, out: np.ndarray | None = None) -> np.ndarray:
+        """Inner joint angle of F1, F2, F3 (truth) [rad], shape (3,)."""
+        self._need_hand()
+        if out is None:
+            out = np.empty(3)
+        np.take(self._q_hand, self._inner_i, out=out)
+        return out
+
+    def finger_inner_velocities(self, out: np.ndarray | None = None) -> np.ndarray:
+        """Inner joint velocity of F1, F2, F3 (truth) [rad/s], shape (3,)."""
+        self._need_hand()
+        if out is None:
+            out = np.empty(3)
+        np.take(self._v_hand, self._inner_i, out=out)
         return out
 
     def set_hand_joint_positions(self, inner: Any, spread: float = 0.0) -> None:
@@ -660,10 +836,21 @@ class World:
         """
         return self.scene.tracker_pose(self)
 
-    def body_pose(self, body: str) -> np.ndarray:
-        """True pose of a body (world <- body), shape (4, 4) (from the last forward pass)."""
-        b = self.model.body(body).id
-        T = np.eye(4)
+    def body_pose(self, body: str | int, out: np.ndarray | None = None) -> np.ndarray:
+        """True pose of a body (world <- body), shape (4, 4) (from the last forward pass).
+
+        Parameters
+        ----------
+        body : str or int
+            Name or id (:meth:`body_id`).
+        out : ndarray, shape (4, 4), optional
+            Preallocated float64 output.
+        """
+        b = self.body_id(body)
+        T = np.eye(4) if out is None else out
+        if out is not None:
+            T[3, :3] = 0.0
+            T[3, 3] = 1.0
         T[:3, :3] = self.data.xmat[b].reshape(3, 3)
         T[:3, 3] = self.data.xpos[b]
         return T
