@@ -35,6 +35,14 @@ HAND_TENDON_DAMPING = C.HAND_MOTOR_VISCOUS
 #: Worm-drive stand-in: motor-side Coulomb friction of each finger [N·m motor] (≈ 0.5 N·m at
 #: the inner joint). Makes the finger hard to backdrive. UNCONFIRMED.
 FINGER_MOTOR_FRICTIONLOSS = 0.004
+#: The BH8-280's worm drives are self-locking: a finger whose motor is not driven (puck IDLE
+#: after a CLOSE that stalled on an object, TSTOP; or zero torque) cannot be backdriven and
+#: keeps squeezing what it closed on. Modelled by raising that finger tendon's frictionloss
+#: to this value [N·m motor, ≈ 4.7 N·m at the inner joint] while |motor torque| <
+#: WORM_IDLE_TORQUE; otherwise FINGER_MOTOR_FRICTIONLOSS. Without it an IDLE finger gives
+#: way to 0.375 N·m, the grip relaxes to ~4 N per finger and a carried cube slips out.
+WORM_HOLD_FRICTIONLOSS = 0.05
+WORM_IDLE_TORQUE = 1e-4  # N·m motor
 #: Spread motor-side Coulomb friction [N·m motor]. UNCONFIRMED.
 SPREAD_MOTOR_FRICTIONLOSS = 0.002
 #: Hand motor torque saturation [N·m motor]: about 2.5x the continuous 0.0367 (no peak

@@ -204,6 +204,11 @@ class World:
                 g2f[m.geom_bodyid == b] = k
             self._geom_finger = g2f
             self._f6 = np.zeros(6)
+            self._finger_tendon_ids = np.array(
+                [m.tendon(f"bhand_f{k}_tendon").id for k in (1, 2, 3)])
+            self._finger_idle = np.zeros(3, dtype=bool)
+            m.tendon_frictionloss[self._finger_tendon_ids] = P.WORM_HOLD_FRICTIONLOSS
+            self._finger_idle[:] = True  # no torque yet: the worms hold
             self._broken = np.zeros(3, dtype=bool)
             self._armed = np.zeros(3, dtype=bool)
             self._stall = np.zeros(3)
@@ -227,6 +232,8 @@ class World:
             self._armed[:] = False
             self._stall[:] = 0.0
             self._hand_hook = False
+            self._finger_idle[:] = True
+            m.tendon_frictionloss[self._finger_tendon_ids] = P.WORM_HOLD_FRICTIONLOSS
             d.eq_active[self._coupling_eq] = 1
             d.eq_active[self._lock_eq] = 0
         self.scene.reset(self)
@@ -662,6 +669,14 @@ class World:
         if t.shape != (4,) or not math.isfinite(float(np.dot(t, t))):
             raise ConfigurationError(f"hand motor torques must be 4 finite floats, got {t!r}")
         self._ctrl_hand[:] = t
+        # self-locking worm drive: an undriven finger holds (params.WORM_HOLD_FRICTIONLOSS)
+        idle = self._finger_idle
+        for k in range(3):
+            i = bool(-P.WORM_IDLE_TORQUE < t[k] < P.WORM_IDLE_TORQUE)
+            if i != idle[k]:
+                idle[k] = i
+                self.model.tendon_frictionloss[self._finger_tendon_ids[k]] = (
+                    P.WORM_HOLD_FRICTIONLOSS if i else P.FINGER_MOTOR_FRICTIONLOSS)
         thr = self.breakaway_torque / C.FINGER_INNER_RATIO
         armed, stall = self._armed, self._stall
         for k in range(3):

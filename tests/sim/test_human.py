@@ -46,7 +46,8 @@ def test_step_hook_wrench_moves_the_body_on_the_next_step():
     w = World("pick_place", hand=True)
     w.set_body_pose("object", [0.5, 0.0, 0.3])  # in the air, away from everything
     obj = w.body_id("object")
-    up = np.array([0.0, 0.0, 0.2 * 9.81, 0.0, 0.0, 0.0])  # weight of the 0.2 kg cube
+    mass = float(w.model.body_mass[obj])
+    up = np.array([0.0, 0.0, mass * 9.81, 0.0, 0.0, 0.0])  # the cube's weight
     w.add_step_hook(lambda world: world.apply_external_wrench(obj, up))
     w.step(200)
     z = w.body_pose("object")[2, 3]
