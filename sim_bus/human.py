@@ -13,15 +13,20 @@ after every physics step,
 * turns it with a **rotational spring-damper** toward a target orientation: the task's
   reference orientation twisted about the tool axis (z) by the step's ``twist``; the tool
   axis itself is held (a person keeps the hand upright);
-* steadies the **elbow** with a second, light hand (a weak spring-damper on the elbow body
-  toward where the elbow was when the active segment began), as people steady a 7-DOF arm
-  whose elbow would otherwise swing in the null space (``elbow_stiffness=0`` turns it off);
+* optionally steadies the **elbow** with a second, light hand (a weak spring-damper on the
+  elbow body toward where the elbow was when the active segment began), as people steady a
+  7-DOF arm whose elbow would otherwise swing in the null space. It is **off** by default
+  (``elbow_stiffness = elbow_damping = 0``): in the pick_place runs the elbow did not swing,
+  and an elbow anchored per segment fights the tool hand (5 N·m of wrist torque, 0.3 rad of
+  tool tilt measured with 100 N/m);
 * presses the teach session's keys through ``press(cmd) -> reply`` (the teach socket's
   JSON objects: ``start``, ``mark``, ``hand``, ``stop``).
 
 Force limits like a person's: at most ``max_force`` (40 N) and ``max_torque`` (5 N·m) on the
-tool, ``elbow_max_force`` (10 N) on the elbow; stiffness 1500 N/m (1.5 mm per 2.3 N of arm
-friction), damping 60 N·s/m relative to the target's velocity; 15 N·m/rad, 0.6 N·m·s/rad.
+tool, ``elbow_max_force`` (10 N) on the elbow. Gains: 4000 N/m and 120 N·s/m (relative to
+the target's velocity), 60 N·m/rad and 2 N·m·s/rad: against the arm's viscous friction in
+gravity compensation (≈ 12 N at 0.2 m/s) the tool tracks its target within ≈ 3 mm (median)
+/ 5 mm (max) and tilts < 0.03 rad in the pick_place task (a softer 1500 N/m lagged 11 mm).
 
 The human sees the world's ground truth (it *is* the world): the tool pose, the fingers,
 the object. It never imports the driver's control code; it knows nothing of the driver.
@@ -453,10 +458,10 @@ class VirtualHuman:
     """
 
     def __init__(self, world: Any, task: HumanTask, *, press: Callable[[dict], dict],
-                 seed: int = 0, stiffness: float = 1500.0, damping: float = 60.0,
-                 max_force: float = 40.0, rot_stiffness: float = 15.0,
-                 rot_damping: float = 0.6, max_torque: float = 5.0,
-                 elbow_stiffness: float = 100.0, elbow_damping: float = 20.0,
+                 seed: int = 0, stiffness: float = 4000.0, damping: float = 120.0,
+                 max_force: float = 40.0, rot_stiffness: float = 60.0,
+                 rot_damping: float = 2.0, max_torque: float = 5.0,
+                 elbow_stiffness: float = 0.0, elbow_damping: float = 0.0,
                  elbow_max_force: float = 10.0, start_retries: int = 20,
                  deferred_press: bool = False, release_when_done: bool = False) -> None:
         if not callable(press):
