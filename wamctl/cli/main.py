@@ -1,20 +1,29 @@
 """``wamctl``: the command-line entry point. Each subcommand lives in its own module.
 
 A subcommand module exposes ``register(subparsers)``, which adds its parser and sets
-``func=run``; ``run(args) -> int`` returns the exit code. Errors of the project's own tree
-(:class:`~wamctl.errors.WamError`) are reported in one line (or as JSON with ``--json``) and
-give exit code 2; anything else is a bug and keeps its traceback.
+``func=run``; ``run(args) -> int`` returns the exit code. What escapes ``run`` is turned into
+one line on stderr (JSON on stdout with ``--json``) and a documented exit code by
+:func:`wamctl.cli.common.run_command`: usage 2, robot/bus error 3, safety fault 4,
+interrupted (SIGINT or SIGTERM) 130, output closed 141. Anything outside the project's error
+tree is a bug and keeps its traceback.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
-import json
 import sys
 from collections.abc import Sequence
 
-from wamctl.errors import WamError
+from wamctl.cli.common import (
+    EXIT_INTERRUPTED,
+    EXIT_PIPE,
+    EXIT_USAGE,
+    WamArgumentParser,
+    _silence_stdout,
+    handle_signals,
+    run_command,
+)
 
 #: Subcommand modules, in the order ``--help`` lists them. Modules that are not there yet are
 #: skipped, so the CLI grows with the project.
@@ -23,18 +32,24 @@ SUBCOMMANDS = (
     "discover",
     "props",
     "monitor",
+    "safety",
+    "dump",
+    "bus_stats",
     "hand",
     "zero",
     "gravity_comp",
     "teach",
     "learn",
+    "play",
     "playback",
+    "record",
+    "serve",
     "sim",
 )
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = WamArgumentParser(
         prog="wamctl",
         description="Barrett WAM + BarrettHand over CAN: driver, simulator and skill learning.",
     )
@@ -54,21 +69,24 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if not getattr(args, "func", None):
-        parser.print_help()
-        return 1
-    try:
-        return int(args.func(args) or 0)
-    except WamError as exc:
-        if getattr(args, "json", False):
-            print(json.dumps({"error": type(exc).__name__, "message": str(exc)}))
-        else:
-            print(f"wamctl {args.command}: {type(exc).__name__}: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        return 130
+    """Parse ``argv`` and run the command; returns the exit code (never raises SystemExit)."""
+    with handle_signals():
+        try:
+            parser = build_parser()
+            try:
+                args = parser.parse_args(argv)
+            except SystemExit as exc:  # --help, --version (0) or a usage error (2)
+                return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else EXIT_USAGE)
+            if not getattr(args, "func", None):
+                parser.print_help()
+                return 1
+            return run_command(args)
+        except KeyboardInterrupt:  # during start-up (imports) or after the command
+            sys.stderr.write("wamctl: interrupted; no torque was commanded\n")
+            return EXIT_INTERRUPTED
+        except BrokenPipeError:
+            _silence_stdout()
+            return EXIT_PIPE
 
 
 if __name__ == "__main__":
