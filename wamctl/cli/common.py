@@ -669,6 +669,29 @@ class BusSession:
         self._stops.append((label, fn))
         return thing
 
+    def guard_bus(self) -> None:
+        """Stop whatever this command may have powered, without a driver object.
+
+        For commands whose robot object lives inside a library call (e.g. the demo
+        pipeline): on an abnormal exit, zero packed torques to groups 1 and 2, MODE IDLE to
+        the arm (group 4) and the hand (group 5), each frame sent as is.
+        """
+        from wamctl.puck import codec
+        from wamctl.puck.ids import Group
+        from wamctl.puck.properties import MOTOR_TABLE
+
+        mode = MOTOR_TABLE.id("MODE")
+
+        def stop() -> bool:
+            d = self.dispatcher
+            d.send(codec.make_packed_torques(int(Group.LOWER_WAM), [0, 0, 0, 0]))
+            d.send(codec.make_packed_torques(int(Group.UPPER_WAM), [0, 0, 0, 0]))
+            d.send(codec.make_set(int(Group.WAM), mode, 0, group=True))
+            d.send(codec.make_set(int(Group.HAND), mode, 0, group=True))
+            return True
+
+        self.guard(stop, what="arm and hand stopped: zero torque, MODE IDLE (sent to groups 1, 2, 4, 5)")
+
     def _stop_all(self) -> None:
         for label, fn in reversed(self._stops):
             try:

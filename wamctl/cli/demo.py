@@ -25,6 +25,7 @@ import argparse
 import sys
 from typing import Any
 
+from wamctl.cli import common as C
 from wamctl.cli.common import add_bus_arguments, bus_session, emit
 from wamctl.cli.discover import add_wake_argument, wake_settle
 from wamctl.errors import ConfigurationError
@@ -38,7 +39,7 @@ def register(subparsers) -> None:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--quick", action="store_true", help="a shorter run (3 demonstrations)")
-    p.add_argument("--demos", type=int, default=None, metavar="N",
+    p.add_argument("--demos", type=C.int_in(1, 100, name="demonstrations"), default=None, metavar="N",
                    help="number of demonstrations (default 6, --quick 3)")
     p.add_argument("--out", default=None, metavar="DIR",
                    help="directory for the learned skill file (default: a new temp dir)")
@@ -125,11 +126,19 @@ def run(args: argparse.Namespace) -> int:
     if args.sim and not args.lockstep:
         raise ConfigurationError("wamctl demo needs the lockstep simulator")
     n = args.demos if args.demos is not None else (3 if args.quick else 6)
-    if n < 1:
-        raise ConfigurationError("--demos must be >= 1")
+    if args.out is not None:
+        C.check_writable(args.out, what="--out", directory=True)  # before the long run
     opts = DemoOptions(n_demos=n, seed=args.seed, out_dir=args.out,
                        hand=not getattr(args, "no_hand", False))
     with bus_session(args) as session:
+        session.guard_bus()
+        if session.server is None:  # a simulator in another process: it must start IDLE
+            from wamctl.devices.puck import Puck
+            from wamctl.devices.safety import SafetyModule
+
+            safety_puck = Puck(session.dispatcher, 10)
+            safety_puck.refresh(role=True)
+            C.check_not_active(SafetyModule(safety_puck, config_spacing=0.0), command="the demo")
         result = run_pipeline(session.dispatcher, options=opts,
                               wake_settle=wake_settle(args, session), report=_progress(args))
         result["bus"] = session.spec

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import argparse
 
-from wamctl.cli.common import add_bus_arguments, bus_session, emit
+from wamctl.cli.common import add_bus_arguments, bus_session, emit, float_in
 from wamctl.robot.discovery import KNOWN_IDS, PROBE_WINDOW, arm_kind, discover
 from wamctl.robot.wakeup import wake
 
@@ -35,7 +35,7 @@ def wake_settle(args: argparse.Namespace, session) -> float:
 
 
 def add_wake_argument(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--wake-settle", type=float, default=None, metavar="S",
+    parser.add_argument("--wake-settle", type=float_in(0, 60, name="seconds"), default=None, metavar="S",
                         help="seconds to wait after waking pucks (default 1.0; with --sim the "
                              "simulator's wake delay)")
 
@@ -44,7 +44,8 @@ def register(subparsers) -> None:
     p = subparsers.add_parser("discover", help="list the pucks on the bus and the robot they make",
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--full", action="store_true", help="probe every id 1-31, not only the known ones")
-    p.add_argument("--window", type=float, default=PROBE_WINDOW, metavar="S",
+    p.add_argument("--window", type=float_in(0, 10, low_open=True, name="seconds"),
+                   default=PROBE_WINDOW, metavar="S",
                    help=f"seconds each probe waits for a reply (default {PROBE_WINDOW})")
     p.add_argument("--no-wake", action="store_true",
                    help="do not wake puck 7 to tell a wrist from gimbals")

@@ -8,7 +8,9 @@ until Ctrl-C. At the end the arm goes to IDLE (resistive braking).
 With ``--sim --lockstep`` the simulated WAM advances one control period per tick, as fast as
 the CPU allows (10 simulated seconds take a few wall seconds); without ``--lockstep`` the
 loop runs in real time (absolute deadlines, hybrid sleep + spin; ``--sched-fifo`` and
-``--cpu`` are requested and reported, never required).
+``--cpu`` are requested and reported, never required; they are refused with ``--lockstep``,
+where there is no real-time loop to apply them to). Ctrl-C or SIGTERM ends the run: the arm
+goes IDLE, the summary is printed and the exit code is 130.
 
 JSON (``--json``): ``tool_drift_m`` (largest tool displacement from its position at
 activation), ``ticks``, ``late_ticks``, ``missed_replies``, ``lateness_us`` (p50/p90/p99/
@@ -21,9 +23,10 @@ from __future__ import annotations
 import argparse
 import time
 
-from wamctl.cli.common import add_bus_arguments, bus_session, emit
+from wamctl.cli import common as C
+from wamctl.cli.common import add_bus_arguments, bus_session, emit, float_in, int_in
 from wamctl.cli.discover import add_wake_argument, wake_settle
-from wamctl.errors import ConfigurationError
+from wamctl.errors import ConfigurationError, DiscoveryError
 
 __all__ = ["register", "run"]
 
@@ -33,25 +36,29 @@ def register(subparsers) -> None:
         "gravity-comp", help="float the arm in gravity compensation",
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--seconds", type=float, default=10.0, metavar="N",
+    p.add_argument("--seconds", type=C.seconds_arg(allow_zero=True), default=10.0, metavar="N",
                    help="powered seconds, counted from activation (0: until Ctrl-C; default 10)")
-    p.add_argument("--rate", type=float, default=500.0, metavar="HZ",
+    p.add_argument("--rate", type=float_in(0, 2000, low_open=True, name="rate"), default=500.0,
+                   metavar="HZ",
                    help="control rate (default 500; libbarrett allows up to 1000)")
-    p.add_argument("--payload-mass", type=float, default=0.0, metavar="KG",
+    p.add_argument("--payload-mass", type=float_in(0, 4, name="payload mass"), default=0.0,
+                   metavar="KG",
                    help="payload at the tool")
-    p.add_argument("--payload-com", type=float, nargs=3, default=None, metavar=("X", "Y", "Z"),
+    p.add_argument("--payload-com", type=float_in(-0.5, 0.5, name="payload COM"), nargs=3,
+                   default=None, metavar=("X", "Y", "Z"),
                    help="payload centre of mass in the tool frame [m]")
-    p.add_argument("--activate-timeout", type=float, default=30.0, metavar="S",
+    p.add_argument("--activate-timeout", type=float_in(0, 3600, low_open=True, name="seconds"),
+                   default=30.0, metavar="S",
                    help="give up if the arm is not activated within S control seconds (default 30)")
     p.add_argument("--sched-fifo", action="store_true",
                    help="ask for SCHED_FIFO (priority 50) for the loop")
-    p.add_argument("--cpu", type=int, default=None, metavar="N",
+    p.add_argument("--cpu", type=int_in(0, 4095, name="CPU"), default=None, metavar="N",
                    help="pin the control thread to CPU N")
-    p.add_argument("--spin-us", type=float, default=350.0, metavar="US",
+    p.add_argument("--spin-us", type=float_in(0, 5000, name="spin"), default=350.0, metavar="US",
                    help="real time: spin before each deadline (default 350; 0 = sleep only)")
-    p.add_argument("--max-missed", type=int, default=5, metavar="N",
+    p.add_argument("--max-missed", type=int_in(1, 10**6, name="count"), default=5, metavar="N",
                    help="watchdog: missed-reply ticks in a row that stop the arm (default 5)")
-    p.add_argument("--max-late", type=int, default=25, metavar="N",
+    p.add_argument("--max-late", type=int_in(1, 10**6, name="count"), default=25, metavar="N",
                    help="watchdog: late ticks in a row that stop the arm (default 25)")
     add_wake_argument(p)
     add_bus_arguments(p)
@@ -64,10 +71,14 @@ def run(args: argparse.Namespace) -> int:
     from wamctl.dynamics import WamDynamics
     from wamctl.robot.connect import connect
 
-    if args.rate <= 0 or args.rate > 2000:
-        raise ConfigurationError(f"--rate must be in (0, 2000] Hz, got {args.rate}")
-    if args.seconds < 0:
-        raise ConfigurationError("--seconds must be >= 0")
+    if args.cpu is not None:
+        import os
+
+        allowed = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None
+        if allowed is not None and args.cpu not in allowed:
+            raise ConfigurationError(f"--cpu {args.cpu}: this process may run on CPUs {allowed}")
+    if args.sim and args.lockstep and (args.cpu is not None or args.sched_fifo):
+        raise ConfigurationError("--cpu and --sched-fifo apply to the real-time loop, not to --lockstep")
     period = 1.0 / args.rate
     options = {}
     if args.sim:
@@ -76,9 +87,11 @@ def run(args: argparse.Namespace) -> int:
         lockstep = session.lockstep
         robot = connect(session.dispatcher, hand=not getattr(args, "no_hand", False), ft=False,
                         wake_settle=wake_settle(args, session))
+        session.guard(robot)
         wam = robot.wam
         if wam is None:
-            raise ConfigurationError("no arm on the bus")
+            raise DiscoveryError("no arm on the bus")
+        C.check_not_active(robot.safety, command="gravity-comp")
         if wam.n_dof != 7:
             raise ConfigurationError(f"gravity-comp needs the 7-DOF model; this is a {robot.kind}")
         dyn = WamDynamics(hand=robot.hand is not None or bool(args.sim and not args.no_hand),
@@ -138,5 +151,14 @@ def run(args: argparse.Namespace) -> int:
         f"missed replies {payload['missed_replies']}, "
         f"lateness p50 {lat.get('p50', 0):.1f} µs p99 {lat.get('p99', 0):.1f} µs, SCHED_FIFO {fifo}"
     )
+    if args.cpu is not None:
+        pinned = clock_info.get("cpu")
+        text += (f", pinned to CPU {pinned}" if pinned is not None else
+                 f", NOT pinned to CPU {args.cpu} ({clock_info.get('cpu_error', 'not supported here')})")
     emit(args, payload, text)
+    if result["interrupted"]:
+        import sys
+
+        sys.stderr.write(f"wamctl gravity-comp: {C.note_interrupt()}\n")
+        return C.EXIT_INTERRUPTED
     return 0

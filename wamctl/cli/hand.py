@@ -10,7 +10,9 @@
     wamctl hand state                             positions and strain gauges only
 
 Each command waits until the digits stop (``--no-wait`` returns at once) and prints the
-final state. JSON: ``{"command": "close", "counts": [4 ints], "radians": [4 floats],
+final state. Targets are checked before anything is sent: ``--radians`` within the hand's
+range (fingers 0..140° inner joint, spread 0..180°), ``--counts`` within the same range in
+counts. Ctrl-C or SIGTERM during a move puts the hand pucks in MODE IDLE. JSON: ``{"command": "close", "counts": [4 ints], "radians": [4 floats],
 "strain": [4 ints], "seconds": 1.2}``.
 """
 
@@ -19,7 +21,8 @@ from __future__ import annotations
 import argparse
 import time
 
-from wamctl.cli.common import add_bus_arguments, bus_session, emit
+from wamctl.cli.common import (add_bus_arguments, bus_session, check_hand_counts, check_hand_radians,
+                               emit, finite_float, float_in)
 from wamctl.cli.discover import add_wake_argument, wake_settle
 from wamctl.devices.hand import F1, F2, F3, SPREAD, WHOLE_HAND, Hand
 from wamctl.errors import ConfigurationError, DiscoveryError
@@ -50,10 +53,11 @@ def register(subparsers) -> None:
     p.add_argument("action", choices=("init", "open", "close", "move", "state"))
     p.add_argument("--digits", type=parse_digits, default=WHOLE_HAND, help="f1,f2,f3,spread (default all)")
     target = p.add_mutually_exclusive_group()
-    target.add_argument("--radians", type=float, nargs=4, metavar=("F1", "F2", "F3", "SPREAD"))
-    target.add_argument("--counts", type=float, nargs=4, metavar=("F1", "F2", "F3", "SPREAD"))
+    target.add_argument("--radians", type=finite_float, nargs=4, metavar=("F1", "F2", "F3", "SPREAD"))
+    target.add_argument("--counts", type=finite_float, nargs=4, metavar=("F1", "F2", "F3", "SPREAD"))
     p.add_argument("--no-wait", action="store_true", help="do not wait for the move to end")
-    p.add_argument("--timeout", type=float, default=20.0, help="seconds to wait for the move")
+    p.add_argument("--timeout", type=float_in(0, 600, low_open=True, name="timeout"), default=20.0,
+                   help="seconds to wait for the move")
     add_wake_argument(p)
     add_bus_arguments(p)
     p.set_defaults(func=run)
@@ -62,6 +66,12 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     if args.action == "move" and args.radians is None and args.counts is None:
         raise ConfigurationError("hand move needs --radians or --counts (4 values)")
+    if args.action != "move" and (args.radians is not None or args.counts is not None):
+        raise ConfigurationError(f"--radians/--counts go with 'hand move', not 'hand {args.action}'")
+    if args.radians is not None:
+        check_hand_radians(args.radians)
+    if args.counts is not None:
+        check_hand_counts(args.counts)  # nominal CTS; checked again with the pucks' own below
     with bus_session(args) as session:
         d = session.dispatcher
         inv = discover(d, ids=HAND_IDS)
@@ -79,6 +89,9 @@ def run(args: argparse.Namespace) -> int:
                 time.sleep(0.0005)
 
         hand = Hand(pucks, tick=tick)
+        if args.counts is not None:
+            check_hand_counts(args.counts, hand.counts_per_rad)
+        session.guard(hand)
         wait = not args.no_wait
         t0 = time.monotonic()
         if args.action == "init":

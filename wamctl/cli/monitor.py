@@ -17,8 +17,10 @@ and with ``--json --summary`` a single object instead::
     {"samples": 50, "seconds": 1.0, "q_first": [...], "q_last": [...], "q_min": [...],
      "q_max": [...], "missing": 0, "safety_modes": {"IDLE": 50}, "zeroed": true, "robot": "wam7w"}
 
-Do not run it against a lockstep simulator that another process drives: each GET P to
-group 4 advances simulated time there.
+With ``--sim --lockstep`` each sample advances the simulator by one control period: ``t``,
+``dq`` and ``--seconds`` then count simulated time and the loop does not sleep (``--rate``
+only matters in real time). Do not run it against a lockstep simulator that another process
+drives: each GET P to group 4 advances simulated time there.
 """
 
 from __future__ import annotations
@@ -29,10 +31,10 @@ from collections import Counter
 
 import numpy as np
 
-from wamctl.cli.common import add_bus_arguments, bus_session, emit
+from wamctl.cli.common import add_bus_arguments, bus_session, emit, float_in, int_in, seconds_arg
 from wamctl.cli.discover import add_wake_argument, wake_settle
 from wamctl.devices.group import PuckGroup
-from wamctl.errors import ConfigurationError, PuckTimeoutError
+from wamctl.errors import ConfigurationError, DiscoveryError, PuckTimeoutError
 from wamctl.puck.ids import Group
 from wamctl.puck.properties import SafetyMode
 from wamctl.robot.connect import connect
@@ -43,9 +45,12 @@ __all__ = ["register", "run"]
 def register(subparsers) -> None:
     p = subparsers.add_parser("monitor", help="live joint angles, velocities, torques, safety state",
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--seconds", type=float, default=None, help="stop after this many seconds")
-    p.add_argument("--count", type=int, default=None, help="stop after this many samples")
-    p.add_argument("--rate", type=float, default=50.0, help="samples per second (default 50)")
+    p.add_argument("--seconds", type=seconds_arg(allow_zero=False), default=None,
+                   help="stop after this many seconds")
+    p.add_argument("--count", type=int_in(1, 10**9, name="count"), default=None,
+                   help="stop after this many samples")
+    p.add_argument("--rate", type=float_in(0, 1000, low_open=True, name="rate"), default=50.0,
+                   help="samples per second (default 50)")
     p.add_argument("--summary", action="store_true", help="with --json: one summary object at the end")
     p.add_argument("--no-torque", action="store_true", help="skip the GET T of each sample")
     add_wake_argument(p)
@@ -73,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
                         poll_safety=True, wake_settle=wake_settle(args, session))
         wam = robot.wam
         if wam is None:
-            raise ConfigurationError("no arm on the bus")
+            raise DiscoveryError("no arm on the bus")
         zeroed = robot.safety.is_zeroed()
         group = PuckGroup(int(Group.WAM), wam.pucks)
         tr = wam.transmission
@@ -85,18 +90,20 @@ def run(args: argparse.Namespace) -> int:
         q_max = np.full(wam.n_dof, -np.inf)
         missing = 0
         n = 0
+        # lockstep: one sample = one GET P = one control period of simulated time
+        sim_period = session.server.control_period if session.lockstep else None
         t0 = time.monotonic()
         next_t = t0
         summary = args.json and args.summary
         if not args.json and not zeroed:
             emit(args, {}, "note: the arm is not zeroed (run 'wamctl zero'); angles are relative")
         while True:
-            now = time.monotonic()
+            now = t0 + n * sim_period if sim_period is not None else time.monotonic()
             if args.seconds is not None and now - t0 >= args.seconds:
                 break
             if args.count is not None and n >= args.count:
                 break
-            r = wam.update(timeout=0.01)
+            r = wam.update(timeout=0.01, now=now if sim_period is not None else None)
             n += 1
             missing += r.n_missing
             if not args.no_torque:
@@ -123,6 +130,8 @@ def run(args: argparse.Namespace) -> int:
                         + ("" if args.no_torque else f"tau=[{' '.join(f'{x:+.2f}' for x in torque)}]  ")
                         + f"safety={mode}" + (f"  missing={r.n_missing}" if r.n_missing else ""))
                 emit(args, sample, text)
+            if sim_period is not None:
+                continue
             next_t += period
             delay = next_t - time.monotonic()
             if delay > 0:
@@ -131,7 +140,8 @@ def run(args: argparse.Namespace) -> int:
                 next_t = time.monotonic()
         if summary:
             emit(args, {
-                "samples": n, "seconds": round(time.monotonic() - t0, 4), "q_first": first, "q_last": last,
+                "samples": n, "seconds": round((n * sim_period) if sim_period is not None
+                                               else time.monotonic() - t0, 4), "q_first": first, "q_last": last,
                 "q_min": q_min.tolist() if n else None, "q_max": q_max.tolist() if n else None,
                 "missing": missing, "safety_modes": dict(modes), "zeroed": zeroed, "robot": robot.kind,
             })

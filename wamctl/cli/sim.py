@@ -30,6 +30,7 @@ import os
 import signal
 import threading
 
+from wamctl.cli import common as C
 from wamctl.cli.common import emit
 
 __all__ = ["DEFAULT_PORT", "register", "run"]
@@ -48,17 +49,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     serve.add_argument("--scene", default="empty", help="scene name (default: empty)")
     serve.add_argument(
         "--port",
-        type=int,
+        type=C.port_arg(allow_zero=True),
         default=None,
         help=f"remote server port (default {DEFAULT_PORT}; 0 = any free port)",
     )
     serve.add_argument(
         "--bus",
         default=None,
+        type=C.bus_spec_arg,
         metavar="SPEC",
         help="bus for the pucks (default: a private virtual channel)",
     )
-    serve.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    serve.add_argument("--seed", type=C.int_in(0, 2**32 - 1, name="seed"), default=0,
+                       help="random seed (default 0)")
     serve.add_argument("--ft", action="store_true", help="add the wrist F/T sensor (puck 8)")
     serve.add_argument("--no-hand", action="store_true", help="no BarrettHand (pucks 11-14)")
     serve.add_argument(
@@ -66,12 +69,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     serve.add_argument(
         "--control-period",
-        type=float,
+        type=C.float_in(0, 0.1, low_open=True, name="control period"),
         default=0.002,
         help="lockstep control period [s] (default 0.002)",
     )
     serve.add_argument(
-        "--physics-dt", type=float, default=0.001, help="physics step [s] (default 0.001)"
+        "--physics-dt", type=C.float_in(0, 0.01, low_open=True, name="physics dt"), default=0.001, help="physics step [s] (default 0.001)"
     )
     serve.add_argument("--json", action="store_true", help="print the ready line as JSON")
     serve.set_defaults(func=run)
@@ -106,6 +109,8 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigurationError(
             "--port serves an in-process channel; with socketcan, connect to the interface directly"
         )
+    if port is not None:
+        C.check_port_free(port)  # before the (slow) simulator starts
     try:
         server = SimServer(
             spec,

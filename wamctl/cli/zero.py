@@ -18,9 +18,10 @@ import sys
 
 import numpy as np
 
-from wamctl.cli.common import add_bus_arguments, bus_session, emit
+from wamctl.cli.common import (add_bus_arguments, bus_session, check_joint_values,
+                               check_not_active, emit, finite_float)
 from wamctl.cli.discover import add_wake_argument, wake_settle
-from wamctl.errors import ConfigurationError
+from wamctl.errors import ConfigurationError, DiscoveryError
 from wamctl.robot.connect import connect
 
 __all__ = ["register", "run"]
@@ -31,7 +32,7 @@ def register(subparsers) -> None:
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--force", action="store_true", help="zero even if the safety puck says ZERO = 1")
     p.add_argument("--yes", action="store_true", help="do not ask; the arm is in the home pose")
-    p.add_argument("--home", type=float, nargs="+", metavar="Q",
+    p.add_argument("--home", type=finite_float, nargs="+", metavar="Q",
                    help="home pose in rad (default: the model's home pose)")
     add_wake_argument(p)
     add_bus_arguments(p)
@@ -43,21 +44,27 @@ def _confirm(args: argparse.Namespace) -> None:
         return
     if not sys.stdin.isatty():
         raise ConfigurationError("zeroing needs the arm in its home pose: pass --yes to confirm")
-    answer = input("Is the WAM resting in its home pose (folded, J4 bent)? [y/N] ")
+    try:
+        answer = input("Is the WAM resting in its home pose (folded, J4 bent)? [y/N] ")
+    except EOFError:
+        answer = ""
     if answer.strip().lower() not in ("y", "yes"):
         raise ConfigurationError("not zeroed: put the arm in its home pose first")
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.home is not None and len(args.home) in (4, 7):  # before anything is sent
+        check_joint_values(args.home, "wam7w" if len(args.home) == 7 else "wam4", what="--home")
     with bus_session(args) as session:
         robot = connect(session.dispatcher, zero=False, hand=False, ft=False,
                         wake_settle=wake_settle(args, session))
         wam = robot.wam
         if wam is None:
-            raise ConfigurationError("no arm on the bus")
+            raise DiscoveryError("no arm on the bus")
+        if args.home is not None:
+            check_joint_values(args.home, robot.kind, what="--home")
         home = wam.home if args.home is None else np.asarray(args.home, dtype=float)
-        if home.shape != (wam.n_dof,):
-            raise ConfigurationError(f"--home needs {wam.n_dof} values for a {robot.kind}, got {home.size}")
+        check_not_active(robot.safety, command="zeroing")
         already = robot.safety.is_zeroed()
         counts = None
         if not already or args.force:
