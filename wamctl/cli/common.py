@@ -479,14 +479,24 @@ def check_not_active(safety: Any, *, command: str = "this command") -> None:
 
     A command that powers the arm starts from IDLE: an ACTIVE module means another program
     drives the arm, or a simulator (``wamctl sim serve``) was left activated by an earlier
-    session. A safety puck that does not answer is left to the caller's own checks.
+    session. Call it before ``connect`` (which already writes to the arm): ``safety`` is a
+    ``SafetyModule`` or a ``Dispatcher`` (the safety puck is then asked directly). A safety
+    puck that does not answer is left to ``connect``'s own checks.
     """
     from wamctl.errors import PuckTimeoutError
     from wamctl.puck.properties import SafetyMode
 
     try:
+        if isinstance(safety, Dispatcher):
+            from wamctl.devices.puck import Puck
+            from wamctl.devices.safety import SafetyModule
+            from wamctl.puck.ids import SAFETY_ID
+
+            puck = Puck(safety, SAFETY_ID)
+            puck.refresh(role=True)
+            safety = SafetyModule(puck, config_spacing=0.0)
         mode = safety.mode()
-    except PuckTimeoutError:
+    except (PuckTimeoutError, UnsupportedPropertyError):
         return
     if mode == SafetyMode.ACTIVE:
         raise RobotStateError(
@@ -559,10 +569,15 @@ def run_command(args: argparse.Namespace) -> int:
         return int(args.func(args) or 0)
     except BrokenPipeError:
         _silence_stdout()
+        try:
+            sys.stderr.write(f"wamctl {command}: output closed by the reader — {_stop_note()}\n")
+            sys.stderr.flush()
+        except (BrokenPipeError, OSError, ValueError):
+            pass
         return EXIT_PIPE
     except KeyboardInterrupt as exc:
         name = _outcome.signal_name or (str(exc) if str(exc) in ("SIGINT", "SIGTERM") else "SIGINT")
-        _report(args, command, "Interrupted", f"interrupted by {name}", EXIT_INTERRUPTED)
+        _report(args, command, None, f"interrupted by {name}", EXIT_INTERRUPTED)
         return EXIT_INTERRUPTED
     except (WamError, OSError) as exc:
         code = exit_code_for(exc)
@@ -579,15 +594,19 @@ def note_interrupt(summary_line: str | None = None) -> str:
     return f"interrupted by {name}; {_stop_note()}" + (f"; {summary_line}" if summary_line else "")
 
 
-def _report(args: argparse.Namespace, command: str, kind: str, message: str, code: int) -> None:
+def _report(args: argparse.Namespace, command: str, kind: str | None, message: str, code: int) -> None:
     message = " ".join(message.split())
     arm = _stop_note()
+    for tail_words in ("; arm stopped", ", arm stopped"):
+        if message.endswith(tail_words) and code in (EXIT_SAFETY, EXIT_INTERRUPTED):
+            message = message[: -len(tail_words)]
     try:
         if getattr(args, "json", False):
-            print(json.dumps({"error": kind, "message": message, "exit_code": code, "arm": arm}),
-                  flush=True)
+            print(json.dumps({"error": kind or "Interrupted", "message": message, "exit_code": code,
+                              "arm": arm}), flush=True)
         tail = f" — {arm}" if (code in (EXIT_SAFETY, EXIT_INTERRUPTED) or _outcome.stops) else ""
-        sys.stderr.write(f"wamctl {command}: {kind}: {message}{tail}\n")
+        head = f"{kind}: " if kind else ""
+        sys.stderr.write(f"wamctl {command}: {head}{message}{tail}\n")
         sys.stderr.flush()
     except BrokenPipeError:
         _silence_stdout()
@@ -692,8 +711,15 @@ class BusSession:
 
         self.guard(stop, what="arm and hand stopped: zero torque, MODE IDLE (sent to groups 1, 2, 4, 5)")
 
+    def stop_guarded(self) -> str:
+        """Stop what :meth:`guard` registered now (a command that handled an interrupt
+        itself); returns the note for the final line. Each thing is stopped once."""
+        self._stop_all()
+        return _stop_note()
+
     def _stop_all(self) -> None:
-        for label, fn in reversed(self._stops):
+        stops, self._stops = self._stops, []
+        for label, fn in reversed(stops):
             try:
                 ok = fn()
             except WamError as exc:  # the bus may be what failed

@@ -131,14 +131,9 @@ def run(args: argparse.Namespace) -> int:
     opts = DemoOptions(n_demos=n, seed=args.seed, out_dir=args.out,
                        hand=not getattr(args, "no_hand", False))
     with bus_session(args) as session:
-        session.guard_bus()
         if session.server is None:  # a simulator in another process: it must start IDLE
-            from wamctl.devices.puck import Puck
-            from wamctl.devices.safety import SafetyModule
-
-            safety_puck = Puck(session.dispatcher, 10)
-            safety_puck.refresh(role=True)
-            C.check_not_active(SafetyModule(safety_puck, config_spacing=0.0), command="the demo")
+            C.check_not_active(session.dispatcher, command="the demo")
+        session.guard_bus()
         result = run_pipeline(session.dispatcher, options=opts,
                               wake_settle=wake_settle(args, session), report=_progress(args))
         result["bus"] = session.spec

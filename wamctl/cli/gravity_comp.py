@@ -85,13 +85,13 @@ def run(args: argparse.Namespace) -> int:
         options["control_period"] = period
     with bus_session(args, **options) as session:
         lockstep = session.lockstep
+        C.check_not_active(session.dispatcher, command="gravity-comp")
         robot = connect(session.dispatcher, hand=not getattr(args, "no_hand", False), ft=False,
                         wake_settle=wake_settle(args, session))
         session.guard(robot)
         wam = robot.wam
         if wam is None:
             raise DiscoveryError("no arm on the bus")
-        C.check_not_active(robot.safety, command="gravity-comp")
         if wam.n_dof != 7:
             raise ConfigurationError(f"gravity-comp needs the 7-DOF model; this is a {robot.kind}")
         dyn = WamDynamics(hand=robot.hand is not None or bool(args.sim and not args.no_hand),
@@ -108,6 +108,8 @@ def run(args: argparse.Namespace) -> int:
             activate_timeout=args.activate_timeout,
         )
         total = time.perf_counter() - t0
+        if result["interrupted"]:
+            session.stop_guarded()  # the loop already went IDLE; confirm it for the final line
     clock_info = result.pop("clock", {})
     payload = {
         "robot": robot.kind,

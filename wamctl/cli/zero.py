@@ -56,6 +56,7 @@ def run(args: argparse.Namespace) -> int:
     if args.home is not None and len(args.home) in (4, 7):  # before anything is sent
         check_joint_values(args.home, "wam7w" if len(args.home) == 7 else "wam4", what="--home")
     with bus_session(args) as session:
+        check_not_active(session.dispatcher, command="zeroing")
         robot = connect(session.dispatcher, zero=False, hand=False, ft=False,
                         wake_settle=wake_settle(args, session))
         wam = robot.wam
@@ -64,7 +65,6 @@ def run(args: argparse.Namespace) -> int:
         if args.home is not None:
             check_joint_values(args.home, robot.kind, what="--home")
         home = wam.home if args.home is None else np.asarray(args.home, dtype=float)
-        check_not_active(robot.safety, command="zeroing")
         already = robot.safety.is_zeroed()
         counts = None
         if not already or args.force:
