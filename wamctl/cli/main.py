@@ -41,9 +41,8 @@ SUBCOMMANDS = (
     "teach",
     "learn",
     "play",
-    "playback",
-    "record",
     "serve",
+    "record",
     "sim",
 )
 
