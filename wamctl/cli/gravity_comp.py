@@ -101,11 +101,25 @@ def run(args: argparse.Namespace) -> int:
         else:
             clock = RealTimeClock(spin=args.spin_us * 1e-6, sched_fifo=args.sched_fifo,
                                   cpu=args.cpu)
+        import sys
+
+        status = (f"wamctl gravity-comp: loop running on {robot.kind}; "
+                  + ("waiting for Shift+Activate, then " if not args.sim else "")
+                  + (f"{args.seconds:g} s powered" if args.seconds else "until Ctrl-C")
+                  + " (Ctrl-C or SIGTERM stops the arm)\n")
+        said = []
+
+        def on_tick(state) -> None:  # control thread: one write, on the first tick only
+            if not said:
+                said.append(True)
+                sys.stderr.write(status)
+                sys.stderr.flush()
+
         t0 = time.perf_counter()
         result = run_gravity_compensation(
             wam, seconds=args.seconds or None, clock=clock, dynamics=dyn, period=period,
             watchdog=Watchdog(max_missed=args.max_missed, max_late=args.max_late),
-            activate_timeout=args.activate_timeout,
+            activate_timeout=args.activate_timeout, on_tick=on_tick,
         )
         total = time.perf_counter() - t0
         if result["interrupted"]:

@@ -1,0 +1,95 @@
+"""Signals and closed pipes in a real process: SIGTERM / SIGINT leave the arm stopped and say
+so in one final line (exit 130); a reader that closes stdout (``| head``) ends the command
+quietly (exit 141). Subprocesses, each with a timeout, so a hang fails the test."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from tests.cli.conftest import SIM
+
+pytestmark = pytest.mark.timeout(120)
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+
+def _spawn(*argv: str, stdout=subprocess.PIPE) -> subprocess.Popen:
+    env = dict(os.environ, PYTHONPATH=ROOT + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    return subprocess.Popen([sys.executable, "-m", "wamctl", *argv], stdout=stdout,
+                            stderr=subprocess.PIPE, text=True, env=env, cwd=ROOT)
+
+
+def _wait_for_line(proc: subprocess.Popen, needle: str, timeout: float = 60.0) -> str:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        line = proc.stderr.readline()
+        if needle in line:
+            return line
+        if not line and proc.poll() is not None:
+            break
+    raise AssertionError(f"no {needle!r} on stderr (exit {proc.poll()})")
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_signal_during_gravity_comp_stops_the_arm_and_summarises(sig):
+    proc = _spawn("gravity-comp", "--seconds", "0", *SIM)
+    try:
+        _wait_for_line(proc, "loop running")
+        time.sleep(0.5)
+        proc.send_signal(sig)
+        out, err = proc.communicate(timeout=30)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err
+    assert "ticks" in out and "tool drift" in out, err  # the summary was printed
+    final = [ln for ln in err.splitlines() if ln.strip()][-1]
+    assert f"interrupted by {sig.name}" in final and "arm stopped" in final
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_signal_during_start_up(sig):
+    proc = _spawn("monitor", "--count", "100000", *SIM)
+    try:
+        time.sleep(1.0)  # imports done, simulator starting
+        proc.send_signal(sig)
+        out, err = proc.communicate(timeout=30)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert lines and "interrupted by" in lines[-1]
+
+
+def test_closed_stdout_during_monitor():
+    proc = _spawn("monitor", "--count", "100000", *SIM)
+    try:
+        first = proc.stdout.readline()
+        assert first
+        proc.stdout.close()  # the reader goes away, as `| head -1` does
+        err = proc.stderr.read()
+        proc.wait(timeout=30)
+    finally:
+        proc.kill()
+    assert proc.returncode == 141, err
+    assert "Traceback" not in err and "Exception ignored" not in err
+    assert "output closed" in err
+
+
+def test_closed_stdout_during_dump(captures):
+    proc = _spawn("dump", "--file", captures[".log"])
+    try:
+        assert proc.stdout.readline()
+        proc.stdout.close()
+        err = proc.stderr.read()
+        proc.wait(timeout=30)
+    finally:
+        proc.kill()
+    assert proc.returncode == 141 and "Traceback" not in err and "Exception ignored" not in err
