@@ -137,6 +137,13 @@ RUN_ERRORS = [
      "does not answer"),
     (["safety", "--bus", "virtual:nobody-{pid}", "--timeout", "0.01"], ROBOT, "does not answer"),
     (["monitor", "--count", "1", "--bus", "socketcan:wamctl-no-such-if"], ROBOT, "BusError"),
+    (["discover", "--bus", "socketcan:wamctl-no-such-if"], ROBOT, "BusError"),
+    (["hand", "state", "--bus", "socketcan:wamctl-no-such-if"], ROBOT, "BusError"),
+    (["zero", "--yes", "--bus", "socketcan:wamctl-no-such-if"], ROBOT, "BusError"),
+    (["gravity-comp", "--bus", "socketcan:wamctl-no-such-if"], ROBOT, "BusError"),
+    (["dump", "--bus", "socketcan:wamctl-no-such-if"], ROBOT, "BusError"),
+    (["bus-stats", "--bus", "socketcan:wamctl-no-such-if", "--seconds", "1"], ROBOT, "BusError"),
+    (["demo", "--bus", "socketcan:wamctl-no-such-if"], ROBOT, "BusError"),
 ]
 
 
@@ -148,6 +155,19 @@ def test_run_errors_are_one_line(cli, bad_files, argv, code, word):
     assert len(r.err_lines) == 1, r.err
     assert word.lower() in r.err.lower(), r.err
     assert "Traceback" not in r.err + r.out
+
+
+def test_sim_serve_reports_a_busy_port(cli):
+    import socket
+
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    s.listen()
+    try:
+        r = cli("sim", "serve", "--port", str(s.getsockname()[1]))
+    finally:
+        s.close()
+    assert r.code == USAGE and len(r.err_lines) == 1 and "already in use" in r.err
 
 
 def test_json_error_object(cli):

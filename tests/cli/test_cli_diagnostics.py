@@ -89,6 +89,32 @@ def test_dump_live(cli, sim_channel):
     assert any(x["kind"] == "reply" and x["prop"] == "MODE" and x["meaning"] == "IDLE" for x in rows)
 
 
+def test_bus_stats_live(cli, sim_channel):
+    channel, server = sim_channel
+    host = can.Bus(interface="virtual", channel=channel)
+    stop = threading.Event()
+
+    def poll():
+        while not stop.is_set():
+            host.send(can.Message(arbitration_id=0x00A, data=b"\x08", is_extended_id=False))
+            stop.wait(0.005)
+
+    t = threading.Thread(target=poll, daemon=True)
+    t.start()
+    try:
+        r = cli("bus-stats", "--bus", f"virtual:{channel}", "--seconds", "0.3", "--json")
+    finally:
+        stop.set()
+        t.join(2)
+        host.shutdown()
+    (rep,) = r.json_lines()
+    assert r.code == 0 and rep["seconds"] == 0.3
+    # each GET MODE to the safety puck (0x00A) is answered on 0x546
+    n_get, n_reply = rep["per_id"]["0x00a"]["frames"], rep["per_id"]["0x546"]["frames"]
+    assert n_get > 10 and abs(n_get - n_reply) <= 1
+    assert set(rep["per_puck"]) == {"host→safety", "safety"}
+
+
 @pytest.fixture
 def sim_channel():
     from wamctl.simulation import SimServer

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import logging
 import sys
 from collections.abc import Sequence
 
@@ -69,6 +70,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Parse ``argv`` and run the command; returns the exit code (never raises SystemExit)."""
+    # the driver's warnings (a puck that did not confirm IDLE, ...) as one readable line each
+    logging.basicConfig(level=logging.WARNING, format="wamctl: %(levelname)s: %(message)s")
     with handle_signals():
         try:
             parser = build_parser()
