@@ -65,7 +65,7 @@ def test_parse_errors_are_one_line_exit_2(cli, argv, word):
     assert len(r.err_lines) == 1, r.err
     assert word.lower() in r.err.lower(), r.err
     assert "Traceback" not in r.err + r.out
-    assert r.out == ""
+    assert r.out == ""  # no --json here: nothing on stdout
 
 
 @pytest.fixture
@@ -168,6 +168,13 @@ def test_sim_serve_reports_a_busy_port(cli):
     finally:
         s.close()
     assert r.code == USAGE and len(r.err_lines) == 1 and "already in use" in r.err
+
+
+def test_json_parse_error_object(cli):
+    r = cli("monitor", "--rate", "nan", "--json")
+    (obj,) = r.json_lines()
+    assert r.code == 2 and obj["error"] == "ConfigurationError" and "finite" in obj["message"]
+    assert len(r.err_lines) == 1
 
 
 def test_json_error_object(cli):

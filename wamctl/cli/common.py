@@ -205,8 +205,16 @@ class WamArgumentParser(argparse.ArgumentParser):
         # the exit-code table is appended as it is, whatever the formatter class
         return super().format_help().rstrip("\n") + "\n\n" + self._raw_epilog + "\n"
 
+    #: Set by ``main`` when the command line has ``--json``: errors then also go to stdout as
+    #: ``{"error": "ConfigurationError", "message": ..., "exit_code": 2}``.
+    json_errors = False
+
     def error(self, message: str) -> None:  # type: ignore[override]
         first = " ".join(str(message).split())
+        if WamArgumentParser.json_errors:
+            sys.stdout.write(json.dumps({"error": "ConfigurationError", "message": first,
+                                         "exit_code": EXIT_USAGE}) + "\n")
+            sys.stdout.flush()
         sys.stderr.write(f"{self.prog}: error: {first} (see '{self.prog} --help')\n")
         raise SystemExit(EXIT_USAGE)
 

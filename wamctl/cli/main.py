@@ -75,6 +75,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     with handle_signals():
         try:
             parser = build_parser()
+            WamArgumentParser.json_errors = "--json" in (sys.argv[1:] if argv is None else list(argv))
             try:
                 args = parser.parse_args(argv)
             except SystemExit as exc:  # --help, --version (0) or a usage error (2)
