@@ -26,6 +26,7 @@ import argparse
 import sys
 from typing import Any
 
+from wamctl.cli import common as C
 from wamctl.cli.common import add_bus_arguments, bus_session, emit
 from wamctl.cli.discover import add_wake_argument, wake_settle
 from wamctl.errors import ConfigurationError
@@ -42,7 +43,8 @@ def register(subparsers) -> None:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--quick", action="store_true", help="3 demonstrations instead of 4")
-    p.add_argument("--demos", type=int, default=None, metavar="N",
+    p.add_argument("--demos", type=C.int_in(2, 100, name="demonstrations"), default=None,
+                   metavar="N",
                    help="number of demonstrations (default 4, --quick 3)")
     p.add_argument("--out", default=None, metavar="DIR",
                    help="directory for the recordings and the skill (default: a new temp dir)")
@@ -97,8 +99,8 @@ def run(args: argparse.Namespace) -> int:
     if getattr(args, "no_hand", False):
         raise ConfigurationError("wamctl demo picks a cube: it needs the hand (drop --no-hand)")
     n = args.demos if args.demos is not None else (3 if args.quick else 4)
-    if n < 2:
-        raise ConfigurationError("--demos must be >= 2")
+    if args.out is not None:
+        C.check_writable(args.out, what="--out", directory=True)  # before the long run
     opts = DemoOptions(n_demos=n, seed=args.seed, out_dir=args.out, graph=args.graph,
                        classifier=args.classifier)
 
@@ -108,6 +110,7 @@ def run(args: argparse.Namespace) -> int:
             sys.stdout.flush()
 
     with bus_session(args) as session:
+        session.guard_bus()
         result = run_demo(session.dispatcher, session.server, options=opts,
                           wake_settle=wake_settle(args, session), report=say)
     result["seed"] = args.seed
