@@ -78,6 +78,8 @@ def bring_up(args: argparse.Namespace, session: Any, period: float) -> ArmContex
 
     robot = connect(session.dispatcher, hand=not getattr(args, "no_hand", False), ft=False,
                     wake_settle=wake_settle(args, session))
+    if hasattr(session, "guard"):
+        session.guard(robot)  # safe stop on any abnormal exit, said in the final line
     wam = robot.wam
     if wam is None:
         raise ConfigurationError("no arm on the bus")
