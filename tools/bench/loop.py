@@ -14,7 +14,12 @@ Figures (targets from the issue):
 * ``missed_replies_per_1e4``: missing position replies per 10⁴ ticks, target 0;
 * ``cpu_us_per_tick``: process CPU (control thread + bus reader thread + spin) per tick,
   next to the bare loop's (the spin alone) and the control thread's share;
-* ``stretch_1khz``: the same at 1 kHz (shorter run), reported, not a target.
+* ``stretch_1khz``: the same at 1 kHz (shorter run), reported, not a target;
+* ``recording_p99_lateness_ratio``: a second 500 Hz run with the teach-mode recorder on
+  (:class:`wamctl.record.RecordingWriter` fed every tick from ``on_tick`` and every CAN frame
+  through ``Dispatcher.set_tap``), its control p99 lateness / its own bare p99, target ≤ 1.2;
+* ``recording_dropped_samples``: records the recorder dropped in that run (all kinds),
+  target 0. ``recording`` holds the details (samples, frames, bytes, writer-process CPU).
 
 Lateness is wake-up time minus deadline (hybrid sleep + spin; see
 ``shared/notes/transport_and_timing.md``). This VM's host steals CPU: trust the ratio, not
@@ -22,7 +27,8 @@ the absolute tails.
 
 Usage::
 
-    python tools/bench/loop.py [--seconds 60] [--quick] [--no-1khz] [--no-sched-fifo] [--cpu N]
+    python tools/bench/loop.py [--seconds 60] [--quick] [--no-1khz] [--no-record]
+                               [--no-sched-fifo] [--cpu N]
 """
 
 from __future__ import annotations
@@ -105,8 +111,82 @@ def bare_run(args: argparse.Namespace, period: float, seconds: float) -> dict[st
     return s
 
 
-def control_run(args: argparse.Namespace, period: float, seconds: float, seed: int) -> tuple[dict, dict]:
-    """Start the emulator process, connect, bare/2 + gravity comp + bare/2. Returns (control, bare)."""
+def _proc_cpu_s(pid: int) -> float | None:
+    """utime + stime of a process (s) from /proc, None if unavailable."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            fields = f.read().rsplit(") ", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return None
+
+
+class _Recorder:
+    """The recording run's hooks: every tick and (via the dispatcher tap) every CAN frame.
+
+    The tool pose is not computed here (forward kinematics is the teach session's cost, not
+    the recorder's): the same fixed pose is recorded every tick.
+    """
+
+    def __init__(self, path: str, period: float, capacity: int) -> None:
+        from wamctl.record import RecordingWriter
+
+        self.writer = RecordingWriter(path, {"bench": "tools/bench/loop.py", "period_s": period})
+        self.position = np.zeros(3)
+        self.quaternion = np.array([0.0, 0.0, 0.0, 1.0])
+        self.cpu0 = _proc_cpu_s(self.writer.writer_pid)
+        # cost of each recorder call (ns, with the perf_counter_ns pair around it)
+        self.tick_ns = np.zeros(capacity, dtype=np.int64)
+        self.tap_ns = np.zeros(16 * capacity, dtype=np.int64)
+        self.n_tick = 0
+        self.n_tap = 0
+
+    def on_tick(self, st: Any) -> None:
+        a = time.perf_counter_ns()
+        self.writer.tick(st.t, st.q, st.dq, st.command, self.position, self.quaternion)
+        if self.n_tick < self.tick_ns.size:
+            self.tick_ns[self.n_tick] = time.perf_counter_ns() - a
+            self.n_tick += 1
+
+    def tap(self, t: float, msg: Any, direction: str) -> None:
+        a = time.perf_counter_ns()
+        self.writer.can_tap(t, msg, direction)
+        if self.n_tap < self.tap_ns.size:
+            self.tap_ns[self.n_tap] = time.perf_counter_ns() - a
+            self.n_tap += 1
+
+    @staticmethod
+    def _us(a: np.ndarray) -> dict[str, float] | None:
+        if a.size == 0:
+            return None
+        return {"p50": float(np.percentile(a, 50)) / 1e3, "p99": float(np.percentile(a, 99)) / 1e3,
+                "max": float(a.max()) / 1e3, "n": int(a.size)}
+
+    def close(self, wall_s: float) -> dict[str, Any]:
+        w = self.writer
+        cpu1 = _proc_cpu_s(w.writer_pid)
+        summary = w.close()
+        try:
+            from wamctl.record import recording_info
+
+            info = recording_info(summary["path"])
+            frames = info["topics"].get("/can/frames", {}).get("count", 0)
+        except Exception as exc:  # report, never hide the loop figures
+            frames, summary["read_error"] = None, f"{type(exc).__name__}: {exc}"
+        cpu = None if self.cpu0 is None or cpu1 is None else cpu1 - self.cpu0
+        return {**summary, "can_frames": frames,
+                "tick_call_us": self._us(self.tick_ns[: self.n_tick]),
+                "can_tap_call_us": self._us(self.tap_ns[: self.n_tap]),
+                "writer_cpu_s": cpu,
+                "writer_cpu_percent": None if cpu is None else 100.0 * cpu / max(wall_s, 1e-9)}
+
+
+def control_run(args: argparse.Namespace, period: float, seconds: float, seed: int,
+                record: str | None = None) -> tuple[dict, dict]:
+    """Start the emulator process, connect, bare/2 + gravity comp + bare/2. Returns (control, bare).
+
+    With ``record`` (a file path), the gravity-comp part is recorded (``res["recording"]``).
+    """
     from wamctl.bus import Dispatcher, open_bus
     from wamctl.control import Watchdog
     from wamctl.control.apps import run_gravity_compensation
@@ -122,7 +202,11 @@ def control_run(args: argparse.Namespace, period: float, seconds: float, seed: i
             robot = connect(d, wake_settle=0.1, ft=False)
             dyn = WamDynamics()
             bare1 = bare_run(args, period, seconds / 2)
+            recorder = _Recorder(record, period, int((seconds + 12) / period)) if record else None
+            if recorder is not None:
+                d.set_tap(recorder.tap)
             c0 = time.process_time()
+            w0 = time.monotonic()
             try:
                 res = run_gravity_compensation(
                     robot.wam, seconds=seconds, clock=make_clock(args), dynamics=dyn, period=period,
@@ -131,12 +215,16 @@ def control_run(args: argparse.Namespace, period: float, seconds: float, seed: i
                     watchdog=Watchdog(max_missed=args.max_missed, max_late=10**6),
                     activate_timeout=10.0, stats_capacity=int((seconds + 12) / period),
                     reply_fraction=args.reply_fraction,
+                    on_tick=None if recorder is None else recorder.on_tick,
                 )
                 res["error"] = None
             except WamError as exc:
                 res = dict(getattr(exc, "summary", {}))
                 res["error"] = f"{type(exc).__name__}: {exc}"
             res["process_cpu_s"] = time.process_time() - c0
+            if recorder is not None:
+                d.set_tap(None)
+                res["recording"] = recorder.close(time.monotonic() - w0)
             bare2 = bare_run(args, period, seconds / 2)
         finally:
             d.close()
@@ -191,6 +279,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seconds", type=float, default=60.0, help="control-loop seconds at 500 Hz (default 60)")
     p.add_argument("--quick", action="store_true", help="10 s instead")
     p.add_argument("--no-1khz", action="store_true", help="skip the 1 kHz stretch run")
+    p.add_argument("--no-record", action="store_true",
+                   help="skip the 500 Hz run with the MCAP recorder on")
     p.add_argument("--no-sched-fifo", action="store_true", help="do not ask for SCHED_FIFO")
     p.add_argument("--cpu", type=int, default=None, help="pin the control thread to this CPU")
     p.add_argument("--spin-us", type=float, default=350.0, help="spin margin before each deadline (µs)")
@@ -211,6 +301,35 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.time()
     res, bare = control_run(args, 0.002, seconds, seed=0)
     out: dict[str, Any] = figures(res, bare, 0.002)
+    if not args.no_record:
+        import tempfile
+
+        with tempfile.TemporaryDirectory(prefix="wamctl-bench-rec-") as tmp:
+            rr, rb = control_run(args, 0.002, seconds, seed=0, record=os.path.join(tmp, "bench.mcap"))
+        fr = figures(rr, rb, 0.002)
+        rec = rr.get("recording") or {}
+        ratio = fr["p99_lateness_ratio"]["value"]
+        dropped = int((rec.get("dropped") or {}).get("total", -1)) if rec else -1
+        failed = rr.get("error") is not None or bool(rec.get("error")) or not rec
+        out["recording_p99_lateness_ratio"] = {
+            "value": ratio, "target": 1.2, "ok": bool(ratio <= 1.2 and not failed)}
+        out["recording_dropped_samples"] = {
+            "value": dropped, "target": 0, "ok": bool(dropped == 0 and not failed)}
+        out["recording"] = {
+            "completed": fr["completed"],
+            "missed_replies_per_1e4": fr["missed_replies_per_1e4"],
+            "p99_lateness_us": fr["p99_lateness_us"],
+            "cpu_us_per_tick": fr["cpu_us_per_tick"],
+            "writer": {k: rec.get(k) for k in (
+                "samples", "can_frames", "messages", "bytes", "duration_s", "dropped", "state",
+                "error", "writer_cpu_s", "writer_cpu_percent", "tick_call_us",
+                "can_tap_call_us")},
+            # the same run's control p99 over the plain run's (both noisy; informational)
+            "p99_vs_plain_control": fr["p99_lateness_us"]["control"]
+            / max(out["p99_lateness_us"]["control"], 1e-3),
+            "control": fr["control"],
+            "bare": fr["bare"],
+        }
     if not args.no_1khz:
         try:
             r1, b1 = control_run(args, 0.001, max(5.0, seconds / 3), seed=1)
@@ -249,6 +368,9 @@ def main(argv: list[str] | None = None) -> int:
         "timer_slack_ns": clock.get("timer_slack_ns"),
         "gc_frozen": bool(clock.get("gc_frozen", False)),
         "spin_us": args.spin_us,
+        "recording_run": "off" if args.no_record else (
+            "RecordingWriter (writer process, shared-memory ring, flush every 50 ms) fed by "
+            "on_tick and Dispatcher.set_tap; fixed tool pose (no FK); own bare loop"),
         "watchdog_max_missed": args.max_missed,
         "reply_fraction": args.reply_fraction,
         "loadavg": load,
