@@ -46,6 +46,17 @@ def _script(rng: np.random.Generator, n: int = 300):
                 hand_s=hand_s, can=can, tracker_t=tracker_t, box=box, cup=cup)
 
 
+def _stop(pid):
+    """SIGSTOP ``pid`` and wait until the kernel reports it stopped (state T)."""
+    os.kill(pid, signal.SIGSTOP)
+    for _ in range(2000):
+        with open(f"/proc/{pid}/stat") as f:
+            if f.read().rsplit(") ", 1)[1].startswith(("T", "t")):
+                return
+        time.sleep(0.001)
+    raise AssertionError(f"process {pid} did not stop")
+
+
 def _record(path, s, **kw):
     w = RecordingWriter(path, META, **kw)
     w.event(s["t"][0], "start", user="tester", trial=1)
@@ -239,7 +250,7 @@ def test_drops_are_counted_never_blocking_and_written(tmp_path):
     p = tmp_path / "drops.mcap"
     w = RecordingWriter(p, {}, capacity_ticks=16, block_ticks=4)  # 4 slots of 4 ticks
     q = np.zeros(7)
-    os.kill(w.writer_pid, signal.SIGSTOP)
+    _stop(w.writer_pid)
     try:
         for k in range(100):
             w.tick(k * 0.002, q, q, q, np.zeros(3), np.array([0, 0, 0, 1.0]))
@@ -271,3 +282,48 @@ def test_a_dead_writer_process_is_reported_not_raised(tmp_path):
         w.tick(k * 0.002, q, q, q, np.zeros(3), np.array([0, 0, 0, 1.0]))
     summary = w.close()
     assert summary["error"] and w.dropped > 0
+
+
+def test_drops_after_the_last_block_reach_the_file(tmp_path):
+    """Ring still full at close: the final counts travel with the close request."""
+    p = tmp_path / "late_drops.mcap"
+    w = RecordingWriter(p, {}, capacity_ticks=16, block_ticks=4)
+    q = np.zeros(7)
+    _stop(w.writer_pid)
+    try:
+        for k in range(40):
+            w.tick(k * 0.002, q, q, q, np.zeros(3), np.array([0, 0, 0, 1.0]))
+    finally:
+        os.kill(w.writer_pid, signal.SIGCONT)
+    summary = w.close()
+    assert summary["dropped"]["tick"] == 24
+    r = read_recording(p)
+    assert r.dropped["tick"] == 24 and r.status["dropped"]["tick"] == 24
+    assert r.n_samples == 16
+
+
+def test_when_full_wait_never_drops(tmp_path):
+    p = tmp_path / "wait.mcap"
+    w = RecordingWriter(p, {}, capacity_ticks=16, block_ticks=4, when_full="wait")
+    q = np.zeros(7)
+    for k in range(3000):
+        w.tick(k * 0.002, q, q, q, np.zeros(3), np.array([0, 0, 0, 1.0]))
+        w.can_frame(k * 0.002, 0x20, b"\x00" * 8, "rx")
+    summary = w.close()
+    assert summary["dropped"]["total"] == 0 and summary["samples"] == 3000
+    assert read_recording(p).counts[T.CAN] == 3000
+    with pytest.raises(ConfigurationError, match="when_full"):
+        RecordingWriter(tmp_path / "x.mcap", {}, when_full="block")
+
+
+def test_misshapen_samples_are_configuration_errors(tmp_path):
+    with RecordingWriter(tmp_path / "shape.mcap", {}, n_dof=4) as w:
+        with pytest.raises(ConfigurationError, match=r"\(4,\)"):
+            w.tick(0.0, np.zeros(7), np.zeros(7), np.zeros(7), np.zeros(3), np.zeros(4))
+        w.tick(0.0, np.zeros(4), np.zeros(4), np.zeros(4), np.zeros(3), np.array([0, 0, 0, 1.0]))
+        with pytest.raises(ConfigurationError, match="hand"):
+            w.hand(0.0, np.zeros(3), np.zeros(3))
+        with pytest.raises(ConfigurationError, match="'box'"):
+            w.tracker(0.0, {"box": np.zeros(6)})
+    r = read_recording(tmp_path / "shape.mcap")
+    assert r.q.shape == (1, 4) and r.info["n_dof"] == 4

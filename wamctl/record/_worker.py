@@ -180,8 +180,18 @@ class Worker:
         self.ring[R_READ] = wr
         return True
 
-    def finish(self, state: str, reason: str | None) -> dict[str, Any]:
+    def finish(self, state: str, reason: str | None,
+               final_drops: dict[str, int] | None = None) -> dict[str, Any]:
         self.drain()
+        if final_drops is not None:
+            drops = [int(final_drops.get(k, 0)) for k in DROP_KINDS]
+            if drops != self.drops:  # drops after the last block (the ring was full at close)
+                self.drops = drops
+                msg = dict(zip(DROP_KINDS, drops, strict=True))
+                msg["total"] = sum(drops)
+                self.w.add_message(channel_id=self.ch[T.DROPPED], log_time=_ns(self.t_max),
+                                   data=_dumps(msg), publish_time=_ns(self.t_max))
+                self.messages += 1
         status: dict[str, Any] = {"state": state, "samples": self.samples,
                                   "messages": self.messages + 1,
                                   "dropped": dict(zip(DROP_KINDS, self.drops, strict=True))}
@@ -233,7 +243,8 @@ def main(argv: list[str]) -> int:
     out.write(b'{"ready": true}\n')
     out.flush()
     state, reason = None, None
-    if b"close" in pending:
+    received = pending
+    if b"close" in received:
         state = "closed"
     while state is None:
         if worker.drain():
@@ -247,11 +258,25 @@ def main(argv: list[str]) -> int:
             continue
         if r:
             chunk = os.read(stdin, 4096)
+            received += chunk
             if not chunk:
                 state, reason = "aborted", "recording process ended without close()"
-            elif b"close" in chunk:
+            elif b"close" in received:
                 state = "closed"
-    summary = worker.finish(state, reason)
+    final = None
+    if state == "closed":
+        # "close {drop counts}\n" (the whole line may arrive in pieces: read to its end)
+        while b"\n" not in received.split(b"close", 1)[1]:
+            chunk = os.read(stdin, 4096)
+            if not chunk:
+                break
+            received += chunk
+        rest = received.split(b"close", 1)[1].split(b"\n", 1)[0].strip()
+        try:
+            final = json.loads(rest) if rest else None
+        except ValueError:
+            final = None
+    summary = worker.finish(state, reason, final)
     try:
         out.write(_dumps(summary) + b"\n")
         out.flush()

@@ -138,6 +138,10 @@ class RecordingWriter:
         Joints per tick (q, dq, tau have shape (n_dof,)).
     block_ticks, block_can, block_hand, block_tracker, block_text : int
         Rows (bytes for text) of each kind per block.
+    when_full : {"drop", "wait"}
+        What a call does when the ring is full: ``"drop"`` (real time: count and return at
+        once) or ``"wait"`` (lockstep / offline runs, where losing samples is worse than
+        waiting: block until the writer process frees a block).
     start_timeout : float
         Seconds to wait for the writer process to be ready.
 
@@ -162,8 +166,12 @@ class RecordingWriter:
         block_hand: int = 64,
         block_tracker: int = 256,
         block_text: int = 16384,
+        when_full: str = "drop",
         start_timeout: float = 30.0,
     ) -> None:
+        if when_full not in ("drop", "wait"):
+            raise ConfigurationError(f"when_full must be 'drop' or 'wait', got {when_full!r}")
+        self.when_full = when_full
         if not flush_interval > 0:
             raise ConfigurationError(f"flush_interval must be positive, got {flush_interval!r}")
         if n_dof < 1 or block_ticks < 1 or capacity_ticks < 1:
@@ -205,7 +213,7 @@ class RecordingWriter:
             self._proc = subprocess.Popen(
                 [sys.executable, "-m", "wamctl.record._worker", str(fd), str(shm_fd)],
                 stdin=subprocess.PIPE, stdout=subprocess.PIPE, pass_fds=(fd, shm_fd),
-                close_fds=True,
+                close_fds=True, env=_worker_env(),
             )
             assert self._proc.stdin is not None and self._proc.stdout is not None
             self._proc.stdin.write(json.dumps(config).encode() + b"\n")
@@ -250,10 +258,18 @@ class RecordingWriter:
         """The block to fill next, or None when the ring is full (or the writer died)."""
         if self._dead or self._closed:
             return None
-        if self._handed - int(self._ring[R_READ]) >= self.layout.n_slots:
+        ring, n_slots = self._ring, self.layout.n_slots
+        if self._handed - int(ring[R_READ]) >= n_slots:
             if self._proc.poll() is not None:
                 self._dead = True
-            return None
+                return None
+            if self.when_full == "drop":
+                return None
+            while self._handed - int(ring[R_READ]) >= n_slots:
+                if self._proc.poll() is not None:
+                    self._dead = True
+                    return None
+                time.sleep(0.0005)
         b = self._blocks[self._handed % self.layout.n_slots]
         b.nt = b.nh = b.nc = b.no = b.nx = 0
         b.t_due = math.inf
@@ -286,12 +302,18 @@ class RecordingWriter:
                     return
             self._mono_offset = t - time.monotonic()
             i = b.nt
-            b.tt[i] = t
-            b.tq[i] = q
-            b.tdq[i] = dq
-            b.ttau[i] = tau
-            b.tpos[i] = position
-            b.tquat[i] = quaternion
+            try:
+                b.tt[i] = t
+                b.tq[i] = q
+                b.tdq[i] = dq
+                b.ttau[i] = tau
+                b.tpos[i] = position
+                b.tquat[i] = quaternion
+            except (ValueError, TypeError) as exc:
+                n = self.layout.n_dof
+                raise ConfigurationError(
+                    f"recording tick: q, dq, tau must have shape ({n},), position (3,), "
+                    f"quaternion (4,): {exc}") from exc
             b.nt = i + 1
             self._samples += 1
             if i == 0:
@@ -337,9 +359,13 @@ class RecordingWriter:
                         self._drops[_HAND] += 1
                     return
             i = b.nh
-            b.ht[i] = t
-            b.hpos[i] = position4
-            b.hstrain[i] = strain3
+            try:
+                b.ht[i] = t
+                b.hpos[i] = position4
+                b.hstrain[i] = strain3
+            except (ValueError, TypeError) as exc:
+                raise ConfigurationError(
+                    f"recording hand: position must have shape (4,), strain (3,): {exc}") from exc
             b.nh = i + 1
             if b.nh == self.layout.hand:
                 self._handoff()
@@ -368,7 +394,12 @@ class RecordingWriter:
                 row = b.orows[i]
                 row[0] = t
                 row[1] = idx
-                row[2:] = pose
+                try:
+                    row[2:] = pose
+                except (ValueError, TypeError) as exc:
+                    raise ConfigurationError(
+                        f"recording tracker: pose of {name!r} must have shape (7,): {exc}"
+                    ) from exc
                 b.no = i + 1
                 if b.no == self.layout.tracker:
                     self._handoff()
@@ -438,6 +469,11 @@ class RecordingWriter:
     def closed(self) -> bool:
         return self._closed
 
+    @property
+    def alive(self) -> bool:
+        """Whether the writer process runs (a system call: not for every tick)."""
+        return self._summary is None and self._proc.poll() is None
+
     def flush(self) -> None:
         """Hand the current block off now (e.g. when ticks pause)."""
         with self._lock:
@@ -465,7 +501,8 @@ class RecordingWriter:
         # the ring already, the writer process drains everything before it finishes
         try:
             assert proc.stdin is not None
-            proc.stdin.write(b"close\n")
+            final = dict(zip(DROP_KINDS, self._drops, strict=True))
+            proc.stdin.write(b"close " + json.dumps(final).encode() + b"\n")
             proc.stdin.close()
         except OSError:
             pass
@@ -534,6 +571,17 @@ def _abandon(proc: subprocess.Popen) -> None:
             proc.stdin.close()
     except OSError:
         pass
+
+
+def _worker_env() -> dict[str, str]:
+    """The environment of the writer process: this wamctl first on its path."""
+    import wamctl
+
+    env = dict(os.environ)
+    root = str(Path(wamctl.__file__).resolve().parent.parent)
+    old = env.get("PYTHONPATH", "")
+    env["PYTHONPATH"] = root + (os.pathsep + old if old else "")
+    return env
 
 
 def _anonymous_shared_fd(size: int) -> int:
