@@ -327,3 +327,20 @@ def test_misshapen_samples_are_configuration_errors(tmp_path):
             w.tracker(0.0, {"box": np.zeros(6)})
     r = read_recording(tmp_path / "shape.mcap")
     assert r.q.shape == (1, 4) and r.info["n_dof"] == 4
+
+
+def test_flush_hands_a_partial_block_off_and_the_writer_reports_it(tmp_path):
+    w = RecordingWriter(tmp_path / "flush.mcap", {}, flush_interval=10.0)
+    q = np.zeros(7)
+    for k in range(5):
+        w.tick(k * 0.002, q, q, q, np.zeros(3), np.array([0, 0, 0, 1.0]))
+    assert w.alive and w.flushed_samples == 0  # 5 ticks wait in the control-side block
+    w.flush()
+    for _ in range(2000):
+        if w.flushed_samples == 5:
+            break
+        time.sleep(0.005)
+    assert w.flushed_samples == 5
+    assert read_recording(tmp_path / "flush.mcap").n_samples == 5  # readable while recording
+    w.close()
+    assert not w.alive and w.close()["samples"] == 5  # close twice: the same summary

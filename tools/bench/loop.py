@@ -305,7 +305,8 @@ def main(argv: list[str] | None = None) -> int:
         import tempfile
 
         with tempfile.TemporaryDirectory(prefix="wamctl-bench-rec-") as tmp:
-            rr, rb = control_run(args, 0.002, seconds, seed=0, record=os.path.join(tmp, "bench.mcap"))
+            rr, rb = control_run(args, 0.002, seconds, seed=0,
+                                 record=os.path.join(tmp, "bench.mcap"))
         fr = figures(rr, rb, 0.002)
         rec = rr.get("recording") or {}
         ratio = fr["p99_lateness_ratio"]["value"]

@@ -125,8 +125,9 @@ class Worker:
                 m = meta[i]
                 hexdata = data[i].to_bytes(8, "little")[: m & 0x0F].hex()
                 d = "tx" if m & TX_FLAG else "rx"
-                out.append((_ns(ct[i]), ch,
-                            b'{"id":%d,"data":"%s","dir":"%s"}' % (cid[i], hexdata.encode(), d.encode())))
+                data_json = b'{"id":%d,"data":"%s","dir":"%s"}' % (
+                    cid[i], hexdata.encode(), d.encode())
+                out.append((_ns(ct[i]), ch, data_json))
         if nx:
             text = bytes(v["text"][:nx]).decode()
             for line in text.splitlines():

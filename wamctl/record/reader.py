@@ -181,8 +181,8 @@ def _scan(path: Path, keep: set[str] | None) -> _Scan:
                 if s.n_records == 0:
                     raise RecordingError(
                         f"recording {path}: not an MCAP file (bad magic bytes)") from None
-                raise RecordingError(
-                    f"recording {path}: bad MCAP closing magic after {s.n_records} records") from None
+                raise RecordingError(f"recording {path}: bad MCAP closing magic after "
+                                     f"{s.n_records} records") from None
             except EndOfFile:
                 if s.n_records == 0:
                     raise RecordingError(

@@ -105,7 +105,8 @@ def schemas(n_dof: int) -> dict[str, tuple[str, dict[str, Any]]]:
         }, ["event"], extra=True)),
         CAN: ("wamctl.CanFrame", _obj("wamctl.CanFrame", {
             "id": {"type": "integer", "minimum": 0, "description": "arbitration id"},
-            "data": {"type": "string", "pattern": "^([0-9a-f]{2})*$", "description": "payload, hex"},
+            "data": {"type": "string", "pattern": "^([0-9a-f]{2})*$",
+                     "description": "payload, hex"},
             "dir": {"type": "string", "enum": ["tx", "rx"]},
         }, ["id", "data", "dir"])),
         TRACKER: ("wamctl.TrackedObjects", _obj("wamctl.TrackedObjects", {

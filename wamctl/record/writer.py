@@ -226,9 +226,9 @@ class RecordingWriter:
             if msg.get("ready") is not True:
                 self._proc.kill()
                 self._proc.wait(5)
+                why = msg.get("error") or f"no ready line, exit code {self._proc.returncode}"
                 raise RecordingError(
-                    f"recording {self.path}: the writer process did not start "
-                    f"({msg.get('error') or 'no ready line, exit code ' + str(self._proc.returncode)})")
+                    f"recording {self.path}: the writer process did not start ({why})")
         except BaseException:
             if self._proc is not None and self._proc.poll() is None:
                 self._proc.kill()
