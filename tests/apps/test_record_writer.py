@@ -267,6 +267,7 @@ def test_drops_are_counted_never_blocking_and_written(tmp_path):
         w.tick(k * 0.002, q, q, q, np.zeros(3), np.array([0, 0, 0, 1.0]))
     summary = w.close()
     assert summary["dropped"]["tick"] == 84 and summary["dropped"]["total"] == w.dropped
+    assert summary["dropped_total"] == w.dropped
     r = read_recording(p)
     assert r.n_samples + 84 == 110
     assert r.dropped["tick"] == 84

@@ -486,7 +486,8 @@ class RecordingWriter:
         -------
         dict
             ``path``, ``samples`` (ticks written), ``duration_s`` (first to last tick),
-            ``dropped`` (kind → count, plus ``total``), ``bytes`` (file size), ``messages``,
+            ``dropped`` (kind → count, plus ``total``), ``dropped_total``, ``bytes`` (file
+            size), ``messages``,
             ``state`` ("closed"), ``error`` (None, or why the writer process failed).
         """
         with self._lock:
@@ -534,6 +535,7 @@ class RecordingWriter:
             "samples": int(summary.get("samples", 0)),
             "duration_s": float(summary.get("duration_s", 0.0)),
             "dropped": drops,
+            "dropped_total": drops["total"],
             "bytes": size,
             "messages": int(summary.get("messages", 0)),
             "state": summary.get("state", "failed"),
