@@ -345,3 +345,49 @@ def test_flush_hands_a_partial_block_off_and_the_writer_reports_it(tmp_path):
     assert read_recording(tmp_path / "flush.mcap").n_samples == 5  # readable while recording
     w.close()
     assert not w.alive and w.close()["samples"] == 5  # close twice: the same summary
+
+
+def test_optional_tf_is_foxglove_frame_transforms_matching_forward_kinematics(tmp_path):
+    from wamctl.dynamics import WamDynamics
+
+    dyn = WamDynamics()
+    rng = np.random.default_rng(11)
+    p = tmp_path / "tf.mcap"
+    qs = rng.uniform(-1, 1, size=(100, 7))
+    with RecordingWriter(p, {}, tf_hz=50.0) as w:
+        for k, q in enumerate(qs):
+            w.tick(k * 0.002, q, q, q, np.zeros(3), np.array([0, 0, 0, 1.0]))
+    msgs, schema = [], None
+    with open(p, "rb") as f:
+        channels = {}
+        for rec in StreamReader(f).records:
+            if isinstance(rec, Schema) and rec.name == "foxglove.FrameTransforms":
+                schema = json.loads(rec.data)
+                _check_schema(schema["properties"]["transforms"]["items"] | {"title": "x"})
+            elif isinstance(rec, Channel):
+                channels[rec.id] = rec.topic
+            elif isinstance(rec, Message) and channels[rec.channel_id] == "/tf":
+                msgs.append((rec.log_time, json.loads(rec.data)))
+    assert schema is not None and len(msgs) == 10  # 0.2 s at 50 Hz
+    for t_ns, m in msgs:
+        T.validate(m, schema)
+        k = round(t_ns / 2e6)
+        assert k % 10 == 0
+        tf = {x["child_frame_id"]: x for x in m["transforms"]}
+        assert tf[next(iter(tf))]["timestamp"] == {"sec": t_ns // 10**9, "nsec": t_ns % 10**9}
+        # compose wam_base -> ... -> wam_tool and compare with the dynamics' tool pose
+        from scipy.spatial.transform import Rotation
+
+        pose, frame = np.eye(4), "wam_tool"
+        while frame in tf:
+            x = tf[frame]
+            h = np.eye(4)
+            h[:3, :3] = Rotation.from_quat([x["rotation"][c] for c in "xyzw"]).as_matrix()
+            h[:3, 3] = [x["translation"][c] for c in "xyz"]
+            pose = h @ pose
+            frame = x["parent_frame_id"]
+        assert frame == "wam_base"
+        np.testing.assert_allclose(pose, dyn.tool_pose(qs[k]), atol=1e-9)
+    assert read_recording(p).counts["/tf"] == 10
+    with pytest.raises(ConfigurationError, match="n_dof"):
+        RecordingWriter(tmp_path / "tf4.mcap", {}, n_dof=4, tf_hz=50.0)

@@ -81,6 +81,17 @@ class Worker:
         for topic, (name, schema) in T.schemas(self.layout.n_dof).items():
             sid = w.register_schema(name=name, encoding="jsonschema", data=T.schema_bytes(schema))
             self.ch[topic] = w.register_channel(topic=topic, message_encoding="json", schema_id=sid)
+        self.tf = None
+        self.tf_period_ns = 0
+        self.tf_next_ns = 0
+        if config.get("tf_hz"):
+            from wamctl.record.tf import TF, SCHEMA_NAME, LinkTransforms, frame_transforms_schema
+
+            self.tf = LinkTransforms()
+            self.tf_period_ns = round(1e9 / float(config["tf_hz"]))
+            sid = w.register_schema(name=SCHEMA_NAME, encoding="jsonschema",
+                                    data=T.schema_bytes(frame_transforms_schema()))
+            self.ch[TF] = w.register_channel(topic=TF, message_encoding="json", schema_id=sid)
         self.f.flush()
         self.objects: dict[int, str] = {}
         self.samples = 0
@@ -107,6 +118,11 @@ class Worker:
                 ns = _ns(tt[i])
                 out.append((ns, js, _dumps({"q": q[i], "dq": dq[i], "tau": tau[i]})))
                 out.append((ns, tp, _dumps({"position": pos[i], "quaternion": quat[i]})))
+                if self.tf is not None and ns >= self.tf_next_ns:
+                    out.append((ns, self.ch["/tf"], _dumps(self.tf.message(ns, q[i]))))
+                    self.tf_next_ns += self.tf_period_ns  # a fixed grid in sample time ...
+                    if self.tf_next_ns <= ns:  # ... restarted after a gap
+                        self.tf_next_ns = ns + self.tf_period_ns
             if self.t_first is None:
                 self.t_first = tt[0]
             self.t_last = tt[-1]

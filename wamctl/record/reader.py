@@ -327,7 +327,7 @@ def read_recording(path: str | os.PathLike[str], *, can: bool = True) -> Recordi
         and the topic/field).
     """
     p = Path(path)
-    keep = None if can else set(T.schemas(1)) - {T.CAN}
+    keep = set(T.schemas(1)) if can else set(T.schemas(1)) - {T.CAN}
     s = _scan(p, keep)
     _check_channels(p, s)
     meta, info = _decode_metadata(p, s)

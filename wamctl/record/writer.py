@@ -138,6 +138,10 @@ class RecordingWriter:
         Joints per tick (q, dq, tau have shape (n_dof,)).
     block_ticks, block_can, block_hand, block_tracker, block_text : int
         Rows (bytes for text) of each kind per block.
+    tf_hz : float
+        Also write ``/tf`` (``foxglove.FrameTransforms``: every URDF link from forward
+        kinematics of the recorded q, computed in the writer process) at this rate in sample
+        time; 0 (default) writes none. Needs ``n_dof == 7``.
     when_full : {"drop", "wait"}
         What a call does when the ring is full: ``"drop"`` (real time: count and return at
         once) or ``"wait"`` (lockstep / offline runs, where losing samples is worse than
@@ -167,8 +171,13 @@ class RecordingWriter:
         block_tracker: int = 256,
         block_text: int = 16384,
         when_full: str = "drop",
+        tf_hz: float = 0.0,
         start_timeout: float = 30.0,
     ) -> None:
+        if not tf_hz >= 0:
+            raise ConfigurationError(f"tf_hz must be >= 0, got {tf_hz!r}")
+        if tf_hz and n_dof != 7:
+            raise ConfigurationError(f"/tf needs the 7-DOF WAM model, not n_dof={n_dof}")
         if when_full not in ("drop", "wait"):
             raise ConfigurationError(f"when_full must be 'drop' or 'wait', got {when_full!r}")
         self.when_full = when_full
@@ -209,6 +218,7 @@ class RecordingWriter:
                 "metadata": meta_kv,
                 "recording": {"json_keys": json_keys, "flush_interval": self.flush_interval,
                               "created_unix": time.time()},
+                "tf_hz": float(tf_hz),
             }
             self._proc = subprocess.Popen(
                 [sys.executable, "-m", "wamctl.record._worker", str(fd), str(shm_fd)],
