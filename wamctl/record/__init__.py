@@ -6,7 +6,8 @@
   reading, works on a torn file (``truncated=True``).
 * :func:`load_demonstration` (:mod:`wamctl.record.demonstration`): one ``start`` … ``stop``
   span as a :class:`learning.Demonstration`.
-* :mod:`wamctl.record.topics`: topic names and JSON Schemas.
+* :mod:`wamctl.record.topics`: topic names and JSON Schemas; :mod:`wamctl.record.tf` the
+  optional ``/tf`` for Foxglove's 3D panel.
 
 Imports are lazy so that the writer process (``python -m wamctl.record._worker``) loads only
 numpy and mcap.

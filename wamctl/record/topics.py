@@ -15,6 +15,8 @@ topic                  message
 ``/tracker/objects``   ``{"objects": {name: {"position": [3], "quaternion": [4]}}}``
 ``/rec/dropped``       cumulative drop counts per kind, when they change
 ``/rec/status``        ``{"state": "closed" | "aborted", ...}`` as the last message
+``/tf``                optional (``tf_hz``): ``foxglove.FrameTransforms``, one transform per
+                       URDF joint (:mod:`wamctl.record.tf`)
 =====================  ==============================================================
 
 Metadata records: ``wamctl`` (the caller's metadata; non-string values JSON-encoded) and
