@@ -323,6 +323,7 @@ def main(argv: list[str] | None = None) -> int:
             "cpu_us_per_tick": fr["cpu_us_per_tick"],
             "writer": {k: rec.get(k) for k in (
                 "samples", "can_frames", "messages", "bytes", "duration_s", "dropped", "state",
+                "max_backlog_blocks", "ring_blocks",
                 "error", "writer_cpu_s", "writer_cpu_percent", "tick_call_us",
                 "can_tap_call_us")},
             # the same run's control p99 over the plain run's (both noisy; informational)

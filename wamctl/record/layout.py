@@ -73,12 +73,12 @@ class Layout:
     """
 
     n_dof: int = 7
-    n_slots: int = 64
-    ticks: int = 64
-    hand: int = 64
-    can: int = 1024
-    tracker: int = 256
-    text: int = 16384
+    n_slots: int = 256
+    ticks: int = 32
+    hand: int = 32
+    can: int = 512
+    tracker: int = 64
+    text: int = 4096
 
     def to_dict(self) -> dict[str, int]:
         return asdict(self)

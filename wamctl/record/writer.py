@@ -133,11 +133,13 @@ class RecordingWriter:
     capacity_ticks : int
         Ring capacity in tick rows (``n_slots = capacity_ticks / block_ticks``, at least 4).
         With blocks handed off every ``flush_interval``, the writer process may fall
-        ``n_slots * flush_interval`` seconds behind before anything is dropped.
+        ``n_slots * flush_interval`` seconds behind before anything is dropped (defaults:
+        256 blocks of 29 KiB = 7.4 MiB, 12.8 s at 500 Hz).
     n_dof : int
         Joints per tick (q, dq, tau have shape (n_dof,)).
     block_ticks, block_can, block_hand, block_tracker, block_text : int
-        Rows (bytes for text) of each kind per block.
+        Rows (bytes for text) of each kind per block; a full section hands its block off
+        early. Defaults fit 50 ms at 500 Hz (25 ticks, ~12 frames per tick) with a margin.
     tf_hz : float
         Also write ``/tf`` (``foxglove.FrameTransforms``: every URDF link from forward
         kinematics of the recorded q, computed in the writer process) at this rate in sample
@@ -163,13 +165,13 @@ class RecordingWriter:
         metadata: dict[str, Any],
         *,
         flush_interval: float = 0.05,
-        capacity_ticks: int = 4096,
+        capacity_ticks: int = 8192,
         n_dof: int = 7,
-        block_ticks: int = 64,
-        block_can: int = 1024,
-        block_hand: int = 64,
-        block_tracker: int = 256,
-        block_text: int = 16384,
+        block_ticks: int = 32,
+        block_can: int = 512,
+        block_hand: int = 32,
+        block_tracker: int = 64,
+        block_text: int = 4096,
         when_full: str = "drop",
         tf_hz: float = 0.0,
         start_timeout: float = 30.0,
@@ -255,6 +257,7 @@ class RecordingWriter:
         self._handed = 0  # blocks handed off (mirror of ring[R_WRITE])
         self._drops = [0] * len(DROP_KINDS)
         self._samples = 0
+        self._max_backlog = 0  # most blocks waiting for the writer process at once
         self._closed = False
         self._dead = False
         self._summary: dict[str, Any] | None = None
@@ -269,7 +272,10 @@ class RecordingWriter:
         if self._dead or self._closed:
             return None
         ring, n_slots = self._ring, self.layout.n_slots
-        if self._handed - int(ring[R_READ]) >= n_slots:
+        backlog = self._handed - int(ring[R_READ])
+        if backlog > self._max_backlog:
+            self._max_backlog = backlog
+        if backlog >= n_slots:
             if self._proc.poll() is not None:
                 self._dead = True
                 return None
@@ -498,7 +504,8 @@ class RecordingWriter:
             ``path``, ``samples`` (ticks written), ``duration_s`` (first to last tick),
             ``dropped`` (kind → count, plus ``total``), ``dropped_total``, ``bytes`` (file
             size), ``messages``,
-            ``state`` ("closed"), ``error`` (None, or why the writer process failed).
+            ``max_backlog_blocks`` (of ``ring_blocks``: how far the writer process fell
+            behind), ``state`` ("closed"), ``error`` (None, or why the writer process failed).
         """
         with self._lock:
             if self._summary is not None:
@@ -548,6 +555,8 @@ class RecordingWriter:
             "dropped_total": drops["total"],
             "bytes": size,
             "messages": int(summary.get("messages", 0)),
+            "max_backlog_blocks": self._max_backlog,
+            "ring_blocks": self.layout.n_slots,
             "state": summary.get("state", "failed"),
             "error": error if error is not None else summary.get("error"),
         }
