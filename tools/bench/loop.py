@@ -19,7 +19,10 @@ Figures (targets from the issue):
   (:class:`wamctl.record.RecordingWriter` fed every tick from ``on_tick`` and every CAN frame
   through ``Dispatcher.set_tap``), its control p99 lateness / its own bare p99, target ≤ 1.2;
 * ``recording_dropped_samples``: records the recorder dropped in that run (all kinds),
-  target 0. ``recording`` holds the details (samples, frames, bytes, writer-process CPU).
+  target 0. ``recording`` holds the details (samples, frames, bytes, writer-process CPU),
+  and ``recording.bare_loop_with_recorder``: the bare loop feeding the recorder a tick and
+  twelve frames per tick against the bare loop alone (the recorder's own effect, without the
+  simulator's and the transport's noise; informational).
 
 Lateness is wake-up time minus deadline (hybrid sleep + spin; see
 ``shared/notes/transport_and_timing.md``). This VM's host steals CPU: trust the ratio, not
@@ -98,12 +101,13 @@ def make_clock(args: argparse.Namespace):
     return RealTimeClock(spin=args.spin_us * 1e-6, sched_fifo=not args.no_sched_fifo, cpu=args.cpu)
 
 
-def bare_run(args: argparse.Namespace, period: float, seconds: float) -> dict[str, Any]:
+def bare_run(args: argparse.Namespace, period: float, seconds: float,
+             on_tick: Any = None) -> dict[str, Any]:
     from wamctl.control import LoopRunner, Watchdog
 
     runner = LoopRunner(NullIO(), [], make_clock(args), period=period,
                         watchdog=Watchdog(max_missed=10**9, max_late=10**9), on_stop="none",
-                        stats_capacity=int(seconds / period) + 16)
+                        stats_capacity=int(seconds / period) + 16, on_tick=on_tick)
     c0 = time.process_time()
     s = runner.run(seconds=seconds, timeout=seconds + 30)
     s["process_cpu_s"] = time.process_time() - c0
@@ -179,6 +183,49 @@ class _Recorder:
                 "can_tap_call_us": self._us(self.tap_ns[: self.n_tap]),
                 "writer_cpu_s": cpu,
                 "writer_cpu_percent": None if cpu is None else 100.0 * cpu / max(wall_s, 1e-9)}
+
+
+def recorder_bare_run(args: argparse.Namespace, period: float, seconds: float,
+                      path: str) -> dict[str, Any]:
+    """The recorder alone, without the simulator's noise: bare/4 + bare-with-recorder/2 + bare/4.
+
+    The bare loop's ``on_tick`` feeds the recorder one tick and twelve CAN frames (through
+    ``can_tap``, as the dispatcher would) per tick. Returns the two lateness summaries.
+    """
+    import can
+
+    rec = _Recorder(path, period, int(seconds / period) + 64)
+    msgs = [can.Message(arbitration_id=0x403 + 0x20 * j, data=bytes(range(6)),
+                        is_extended_id=False) for j in range(12)]
+
+    def on_tick(st: Any) -> None:
+        rec.on_tick(st)
+        t = time.monotonic()
+        for m in msgs:
+            rec.tap(t, m, "rx")
+
+    b1 = bare_run(args, period, seconds / 4)
+    w0 = time.monotonic()
+    r = bare_run(args, period, seconds / 2, on_tick=on_tick)
+    wall = time.monotonic() - w0
+    b2 = bare_run(args, period, seconds / 4)
+    writer = rec.close(wall)
+    lat_b = np.concatenate([b1.pop("lateness_raw"), b2.pop("lateness_raw")]) * 1e6
+    lat_r = r.pop("lateness_raw") * 1e6
+    p99_b, p99_r = float(np.percentile(lat_b, 99)), float(np.percentile(lat_r, 99))
+    return {
+        "p99_lateness_ratio": p99_r / max(p99_b, 1e-3),
+        "p99_lateness_us": {"with_recorder": p99_r, "bare": p99_b},
+        "p50_lateness_us": {"with_recorder": float(np.percentile(lat_r, 50)),
+                            "bare": float(np.percentile(lat_b, 50))},
+        "cpu_us_per_tick": {"with_recorder": r["process_cpu_s"] / max(1, r["ticks"]) * 1e6,
+                            "bare": (b1["process_cpu_s"] + b2["process_cpu_s"])
+                            / max(1, b1["ticks"] + b2["ticks"]) * 1e6},
+        "ticks": r["ticks"],
+        "writer": {k: writer.get(k) for k in (
+            "samples", "dropped_total", "max_backlog_blocks", "writer_cpu_percent",
+            "tick_call_us", "can_tap_call_us", "error")},
+    }
 
 
 def control_run(args: argparse.Namespace, period: float, seconds: float, seed: int,
@@ -307,6 +354,7 @@ def main(argv: list[str] | None = None) -> int:
         with tempfile.TemporaryDirectory(prefix="wamctl-bench-rec-") as tmp:
             rr, rb = control_run(args, 0.002, seconds, seed=0,
                                  record=os.path.join(tmp, "bench.mcap"))
+            alone = recorder_bare_run(args, 0.002, seconds, os.path.join(tmp, "bare.mcap"))
         fr = figures(rr, rb, 0.002)
         rec = rr.get("recording") or {}
         ratio = fr["p99_lateness_ratio"]["value"]
@@ -326,6 +374,8 @@ def main(argv: list[str] | None = None) -> int:
                 "max_backlog_blocks", "ring_blocks",
                 "error", "writer_cpu_s", "writer_cpu_percent", "tick_call_us",
                 "can_tap_call_us")},
+            # the recorder in the bare loop (no simulator, no transport): its own cost
+            "bare_loop_with_recorder": alone,
             # the same run's control p99 over the plain run's (both noisy; informational)
             "p99_vs_plain_control": fr["p99_lateness_us"]["control"]
             / max(out["p99_lateness_us"]["control"], 1e-3),
