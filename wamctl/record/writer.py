@@ -212,8 +212,9 @@ class RecordingWriter:
         try:
             shm_fd = _anonymous_shared_fd(self.layout.total_bytes)
             self._mm = mmap.mmap(shm_fd, self.layout.total_bytes)
+            # touch every page now: no first-touch page fault in the control loop later
+            np.frombuffer(self._mm, dtype=np.uint8)[:] = 0
             self._ring = self.layout.ring_header(self._mm)
-            self._ring[:] = 0
             self._blocks = [_Block(self.layout.views(self._mm, s), s) for s in range(n_slots)]
             config = {
                 "layout": self.layout.to_dict(),
