@@ -46,6 +46,17 @@ def _script(rng: np.random.Generator, n: int = 300):
                 hand_s=hand_s, can=can, tracker_t=tracker_t, box=box, cup=cup)
 
 
+def _stop(pid):
+    """SIGSTOP ``pid`` and wait until the kernel reports it stopped (state T)."""
+    os.kill(pid, signal.SIGSTOP)
+    for _ in range(2000):
+        with open(f"/proc/{pid}/stat") as f:
+            if f.read().rsplit(") ", 1)[1].startswith(("T", "t")):
+                return
+        time.sleep(0.001)
+    raise AssertionError(f"process {pid} did not stop")
+
+
 def _record(path, s, **kw):
     w = RecordingWriter(path, META, **kw)
     w.event(s["t"][0], "start", user="tester", trial=1)
@@ -239,7 +250,7 @@ def test_drops_are_counted_never_blocking_and_written(tmp_path):
     p = tmp_path / "drops.mcap"
     w = RecordingWriter(p, {}, capacity_ticks=16, block_ticks=4)  # 4 slots of 4 ticks
     q = np.zeros(7)
-    os.kill(w.writer_pid, signal.SIGSTOP)
+    _stop(w.writer_pid)
     try:
         for k in range(100):
             w.tick(k * 0.002, q, q, q, np.zeros(3), np.array([0, 0, 0, 1.0]))
@@ -256,6 +267,7 @@ def test_drops_are_counted_never_blocking_and_written(tmp_path):
         w.tick(k * 0.002, q, q, q, np.zeros(3), np.array([0, 0, 0, 1.0]))
     summary = w.close()
     assert summary["dropped"]["tick"] == 84 and summary["dropped"]["total"] == w.dropped
+    assert summary["dropped_total"] == w.dropped
     r = read_recording(p)
     assert r.n_samples + 84 == 110
     assert r.dropped["tick"] == 84
@@ -271,3 +283,111 @@ def test_a_dead_writer_process_is_reported_not_raised(tmp_path):
         w.tick(k * 0.002, q, q, q, np.zeros(3), np.array([0, 0, 0, 1.0]))
     summary = w.close()
     assert summary["error"] and w.dropped > 0
+
+
+def test_drops_after_the_last_block_reach_the_file(tmp_path):
+    """Ring still full at close: the final counts travel with the close request."""
+    p = tmp_path / "late_drops.mcap"
+    w = RecordingWriter(p, {}, capacity_ticks=16, block_ticks=4)
+    q = np.zeros(7)
+    _stop(w.writer_pid)
+    try:
+        for k in range(40):
+            w.tick(k * 0.002, q, q, q, np.zeros(3), np.array([0, 0, 0, 1.0]))
+    finally:
+        os.kill(w.writer_pid, signal.SIGCONT)
+    summary = w.close()
+    assert summary["dropped"]["tick"] == 24
+    r = read_recording(p)
+    assert r.dropped["tick"] == 24 and r.status["dropped"]["tick"] == 24
+    assert r.n_samples == 16
+
+
+def test_when_full_wait_never_drops(tmp_path):
+    p = tmp_path / "wait.mcap"
+    w = RecordingWriter(p, {}, capacity_ticks=16, block_ticks=4, when_full="wait")
+    q = np.zeros(7)
+    for k in range(3000):
+        w.tick(k * 0.002, q, q, q, np.zeros(3), np.array([0, 0, 0, 1.0]))
+        w.can_frame(k * 0.002, 0x20, b"\x00" * 8, "rx")
+    summary = w.close()
+    assert summary["dropped"]["total"] == 0 and summary["samples"] == 3000
+    assert read_recording(p).counts[T.CAN] == 3000
+    with pytest.raises(ConfigurationError, match="when_full"):
+        RecordingWriter(tmp_path / "x.mcap", {}, when_full="block")
+
+
+def test_misshapen_samples_are_configuration_errors(tmp_path):
+    with RecordingWriter(tmp_path / "shape.mcap", {}, n_dof=4) as w:
+        with pytest.raises(ConfigurationError, match=r"\(4,\)"):
+            w.tick(0.0, np.zeros(7), np.zeros(7), np.zeros(7), np.zeros(3), np.zeros(4))
+        w.tick(0.0, np.zeros(4), np.zeros(4), np.zeros(4), np.zeros(3), np.array([0, 0, 0, 1.0]))
+        with pytest.raises(ConfigurationError, match="hand"):
+            w.hand(0.0, np.zeros(3), np.zeros(3))
+        with pytest.raises(ConfigurationError, match="'box'"):
+            w.tracker(0.0, {"box": np.zeros(6)})
+    r = read_recording(tmp_path / "shape.mcap")
+    assert r.q.shape == (1, 4) and r.info["n_dof"] == 4
+
+
+def test_flush_hands_a_partial_block_off_and_the_writer_reports_it(tmp_path):
+    w = RecordingWriter(tmp_path / "flush.mcap", {}, flush_interval=10.0)
+    q = np.zeros(7)
+    for k in range(5):
+        w.tick(k * 0.002, q, q, q, np.zeros(3), np.array([0, 0, 0, 1.0]))
+    assert w.alive and w.flushed_samples == 0  # 5 ticks wait in the control-side block
+    w.flush()
+    for _ in range(2000):
+        if w.flushed_samples == 5:
+            break
+        time.sleep(0.005)
+    assert w.flushed_samples == 5
+    assert read_recording(tmp_path / "flush.mcap").n_samples == 5  # readable while recording
+    w.close()
+    assert not w.alive and w.close()["samples"] == 5  # close twice: the same summary
+
+
+def test_optional_tf_is_foxglove_frame_transforms_matching_forward_kinematics(tmp_path):
+    from wamctl.dynamics import WamDynamics
+
+    dyn = WamDynamics()
+    rng = np.random.default_rng(11)
+    p = tmp_path / "tf.mcap"
+    qs = rng.uniform(-1, 1, size=(100, 7))
+    with RecordingWriter(p, {}, tf_hz=50.0) as w:
+        for k, q in enumerate(qs):
+            w.tick(k * 0.002, q, q, q, np.zeros(3), np.array([0, 0, 0, 1.0]))
+    msgs, schema = [], None
+    with open(p, "rb") as f:
+        channels = {}
+        for rec in StreamReader(f).records:
+            if isinstance(rec, Schema) and rec.name == "foxglove.FrameTransforms":
+                schema = json.loads(rec.data)
+                _check_schema(schema["properties"]["transforms"]["items"] | {"title": "x"})
+            elif isinstance(rec, Channel):
+                channels[rec.id] = rec.topic
+            elif isinstance(rec, Message) and channels[rec.channel_id] == "/tf":
+                msgs.append((rec.log_time, json.loads(rec.data)))
+    assert schema is not None and len(msgs) == 10  # 0.2 s at 50 Hz
+    for t_ns, m in msgs:
+        T.validate(m, schema)
+        k = round(t_ns / 2e6)
+        assert k % 10 == 0
+        tf = {x["child_frame_id"]: x for x in m["transforms"]}
+        assert tf[next(iter(tf))]["timestamp"] == {"sec": t_ns // 10**9, "nsec": t_ns % 10**9}
+        # compose wam_base -> ... -> wam_tool and compare with the dynamics' tool pose
+        from scipy.spatial.transform import Rotation
+
+        pose, frame = np.eye(4), "wam_tool"
+        while frame in tf:
+            x = tf[frame]
+            h = np.eye(4)
+            h[:3, :3] = Rotation.from_quat([x["rotation"][c] for c in "xyzw"]).as_matrix()
+            h[:3, 3] = [x["translation"][c] for c in "xyz"]
+            pose = h @ pose
+            frame = x["parent_frame_id"]
+        assert frame == "wam_base"
+        np.testing.assert_allclose(pose, dyn.tool_pose(qs[k]), atol=1e-9)
+    assert read_recording(p).counts["/tf"] == 10
+    with pytest.raises(ConfigurationError, match="n_dof"):
+        RecordingWriter(tmp_path / "tf4.mcap", {}, n_dof=4, tf_hz=50.0)

@@ -81,6 +81,17 @@ class Worker:
         for topic, (name, schema) in T.schemas(self.layout.n_dof).items():
             sid = w.register_schema(name=name, encoding="jsonschema", data=T.schema_bytes(schema))
             self.ch[topic] = w.register_channel(topic=topic, message_encoding="json", schema_id=sid)
+        self.tf = None
+        self.tf_period_ns = 0
+        self.tf_next_ns = 0
+        if config.get("tf_hz"):
+            from wamctl.record.tf import TF, SCHEMA_NAME, LinkTransforms, frame_transforms_schema
+
+            self.tf = LinkTransforms()
+            self.tf_period_ns = round(1e9 / float(config["tf_hz"]))
+            sid = w.register_schema(name=SCHEMA_NAME, encoding="jsonschema",
+                                    data=T.schema_bytes(frame_transforms_schema()))
+            self.ch[TF] = w.register_channel(topic=TF, message_encoding="json", schema_id=sid)
         self.f.flush()
         self.objects: dict[int, str] = {}
         self.samples = 0
@@ -107,6 +118,11 @@ class Worker:
                 ns = _ns(tt[i])
                 out.append((ns, js, _dumps({"q": q[i], "dq": dq[i], "tau": tau[i]})))
                 out.append((ns, tp, _dumps({"position": pos[i], "quaternion": quat[i]})))
+                if self.tf is not None and ns >= self.tf_next_ns:
+                    out.append((ns, self.ch["/tf"], _dumps(self.tf.message(ns, q[i]))))
+                    self.tf_next_ns += self.tf_period_ns  # a fixed grid in sample time ...
+                    if self.tf_next_ns <= ns:  # ... restarted after a gap
+                        self.tf_next_ns = ns + self.tf_period_ns
             if self.t_first is None:
                 self.t_first = tt[0]
             self.t_last = tt[-1]
@@ -125,8 +141,9 @@ class Worker:
                 m = meta[i]
                 hexdata = data[i].to_bytes(8, "little")[: m & 0x0F].hex()
                 d = "tx" if m & TX_FLAG else "rx"
-                out.append((_ns(ct[i]), ch,
-                            b'{"id":%d,"data":"%s","dir":"%s"}' % (cid[i], hexdata.encode(), d.encode())))
+                data_json = b'{"id":%d,"data":"%s","dir":"%s"}' % (
+                    cid[i], hexdata.encode(), d.encode())
+                out.append((_ns(ct[i]), ch, data_json))
         if nx:
             text = bytes(v["text"][:nx]).decode()
             for line in text.splitlines():
@@ -180,8 +197,18 @@ class Worker:
         self.ring[R_READ] = wr
         return True
 
-    def finish(self, state: str, reason: str | None) -> dict[str, Any]:
+    def finish(self, state: str, reason: str | None,
+               final_drops: dict[str, int] | None = None) -> dict[str, Any]:
         self.drain()
+        if final_drops is not None:
+            drops = [int(final_drops.get(k, 0)) for k in DROP_KINDS]
+            if drops != self.drops:  # drops after the last block (the ring was full at close)
+                self.drops = drops
+                msg = dict(zip(DROP_KINDS, drops, strict=True))
+                msg["total"] = sum(drops)
+                self.w.add_message(channel_id=self.ch[T.DROPPED], log_time=_ns(self.t_max),
+                                   data=_dumps(msg), publish_time=_ns(self.t_max))
+                self.messages += 1
         status: dict[str, Any] = {"state": state, "samples": self.samples,
                                   "messages": self.messages + 1,
                                   "dropped": dict(zip(DROP_KINDS, self.drops, strict=True))}
@@ -233,7 +260,8 @@ def main(argv: list[str]) -> int:
     out.write(b'{"ready": true}\n')
     out.flush()
     state, reason = None, None
-    if b"close" in pending:
+    received = pending
+    if b"close" in received:
         state = "closed"
     while state is None:
         if worker.drain():
@@ -247,11 +275,25 @@ def main(argv: list[str]) -> int:
             continue
         if r:
             chunk = os.read(stdin, 4096)
+            received += chunk
             if not chunk:
                 state, reason = "aborted", "recording process ended without close()"
-            elif b"close" in chunk:
+            elif b"close" in received:
                 state = "closed"
-    summary = worker.finish(state, reason)
+    final = None
+    if state == "closed":
+        # "close {drop counts}\n" (the whole line may arrive in pieces: read to its end)
+        while b"\n" not in received.split(b"close", 1)[1]:
+            chunk = os.read(stdin, 4096)
+            if not chunk:
+                break
+            received += chunk
+        rest = received.split(b"close", 1)[1].split(b"\n", 1)[0].strip()
+        try:
+            final = json.loads(rest) if rest else None
+        except ValueError:
+            final = None
+    summary = worker.finish(state, reason, final)
     try:
         out.write(_dumps(summary) + b"\n")
         out.flush()

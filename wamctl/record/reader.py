@@ -181,8 +181,8 @@ def _scan(path: Path, keep: set[str] | None) -> _Scan:
                 if s.n_records == 0:
                     raise RecordingError(
                         f"recording {path}: not an MCAP file (bad magic bytes)") from None
-                raise RecordingError(
-                    f"recording {path}: bad MCAP closing magic after {s.n_records} records") from None
+                raise RecordingError(f"recording {path}: bad MCAP closing magic after "
+                                     f"{s.n_records} records") from None
             except EndOfFile:
                 if s.n_records == 0:
                     raise RecordingError(
@@ -327,7 +327,7 @@ def read_recording(path: str | os.PathLike[str], *, can: bool = True) -> Recordi
         and the topic/field).
     """
     p = Path(path)
-    keep = None if can else set(T.schemas(1)) - {T.CAN}
+    keep = set(T.schemas(1)) if can else set(T.schemas(1)) - {T.CAN}
     s = _scan(p, keep)
     _check_channels(p, s)
     meta, info = _decode_metadata(p, s)

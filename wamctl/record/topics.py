@@ -15,6 +15,8 @@ topic                  message
 ``/tracker/objects``   ``{"objects": {name: {"position": [3], "quaternion": [4]}}}``
 ``/rec/dropped``       cumulative drop counts per kind, when they change
 ``/rec/status``        ``{"state": "closed" | "aborted", ...}`` as the last message
+``/tf``                optional (``tf_hz``): ``foxglove.FrameTransforms``, one transform per
+                       URDF joint (:mod:`wamctl.record.tf`)
 =====================  ==============================================================
 
 Metadata records: ``wamctl`` (the caller's metadata; non-string values JSON-encoded) and
@@ -105,7 +107,8 @@ def schemas(n_dof: int) -> dict[str, tuple[str, dict[str, Any]]]:
         }, ["event"], extra=True)),
         CAN: ("wamctl.CanFrame", _obj("wamctl.CanFrame", {
             "id": {"type": "integer", "minimum": 0, "description": "arbitration id"},
-            "data": {"type": "string", "pattern": "^([0-9a-f]{2})*$", "description": "payload, hex"},
+            "data": {"type": "string", "pattern": "^([0-9a-f]{2})*$",
+                     "description": "payload, hex"},
             "dir": {"type": "string", "enum": ["tx", "rx"]},
         }, ["id", "data", "dir"])),
         TRACKER: ("wamctl.TrackedObjects", _obj("wamctl.TrackedObjects", {

@@ -133,11 +133,21 @@ class RecordingWriter:
     capacity_ticks : int
         Ring capacity in tick rows (``n_slots = capacity_ticks / block_ticks``, at least 4).
         With blocks handed off every ``flush_interval``, the writer process may fall
-        ``n_slots * flush_interval`` seconds behind before anything is dropped.
+        ``n_slots * flush_interval`` seconds behind before anything is dropped (defaults:
+        256 blocks of 29 KiB = 7.4 MiB, 12.8 s at 500 Hz).
     n_dof : int
         Joints per tick (q, dq, tau have shape (n_dof,)).
     block_ticks, block_can, block_hand, block_tracker, block_text : int
-        Rows (bytes for text) of each kind per block.
+        Rows (bytes for text) of each kind per block; a full section hands its block off
+        early. Defaults fit 50 ms at 500 Hz (25 ticks, ~12 frames per tick) with a margin.
+    tf_hz : float
+        Also write ``/tf`` (``foxglove.FrameTransforms``: every URDF link from forward
+        kinematics of the recorded q, computed in the writer process) at this rate in sample
+        time; 0 (default) writes none. Needs ``n_dof == 7``.
+    when_full : {"drop", "wait"}
+        What a call does when the ring is full: ``"drop"`` (real time: count and return at
+        once) or ``"wait"`` (lockstep / offline runs, where losing samples is worse than
+        waiting: block until the writer process frees a block).
     start_timeout : float
         Seconds to wait for the writer process to be ready.
 
@@ -155,15 +165,24 @@ class RecordingWriter:
         metadata: dict[str, Any],
         *,
         flush_interval: float = 0.05,
-        capacity_ticks: int = 4096,
+        capacity_ticks: int = 8192,
         n_dof: int = 7,
-        block_ticks: int = 64,
-        block_can: int = 1024,
-        block_hand: int = 64,
-        block_tracker: int = 256,
-        block_text: int = 16384,
+        block_ticks: int = 32,
+        block_can: int = 512,
+        block_hand: int = 32,
+        block_tracker: int = 64,
+        block_text: int = 4096,
+        when_full: str = "drop",
+        tf_hz: float = 0.0,
         start_timeout: float = 30.0,
     ) -> None:
+        if not tf_hz >= 0:
+            raise ConfigurationError(f"tf_hz must be >= 0, got {tf_hz!r}")
+        if tf_hz and n_dof != 7:
+            raise ConfigurationError(f"/tf needs the 7-DOF WAM model, not n_dof={n_dof}")
+        if when_full not in ("drop", "wait"):
+            raise ConfigurationError(f"when_full must be 'drop' or 'wait', got {when_full!r}")
+        self.when_full = when_full
         if not flush_interval > 0:
             raise ConfigurationError(f"flush_interval must be positive, got {flush_interval!r}")
         if n_dof < 1 or block_ticks < 1 or capacity_ticks < 1:
@@ -193,19 +212,21 @@ class RecordingWriter:
         try:
             shm_fd = _anonymous_shared_fd(self.layout.total_bytes)
             self._mm = mmap.mmap(shm_fd, self.layout.total_bytes)
+            # touch every page now: no first-touch page fault in the control loop later
+            np.frombuffer(self._mm, dtype=np.uint8)[:] = 0
             self._ring = self.layout.ring_header(self._mm)
-            self._ring[:] = 0
             self._blocks = [_Block(self.layout.views(self._mm, s), s) for s in range(n_slots)]
             config = {
                 "layout": self.layout.to_dict(),
                 "metadata": meta_kv,
                 "recording": {"json_keys": json_keys, "flush_interval": self.flush_interval,
                               "created_unix": time.time()},
+                "tf_hz": float(tf_hz),
             }
             self._proc = subprocess.Popen(
                 [sys.executable, "-m", "wamctl.record._worker", str(fd), str(shm_fd)],
                 stdin=subprocess.PIPE, stdout=subprocess.PIPE, pass_fds=(fd, shm_fd),
-                close_fds=True,
+                close_fds=True, env=_worker_env(),
             )
             assert self._proc.stdin is not None and self._proc.stdout is not None
             self._proc.stdin.write(json.dumps(config).encode() + b"\n")
@@ -218,9 +239,9 @@ class RecordingWriter:
             if msg.get("ready") is not True:
                 self._proc.kill()
                 self._proc.wait(5)
+                why = msg.get("error") or f"no ready line, exit code {self._proc.returncode}"
                 raise RecordingError(
-                    f"recording {self.path}: the writer process did not start "
-                    f"({msg.get('error') or 'no ready line, exit code ' + str(self._proc.returncode)})")
+                    f"recording {self.path}: the writer process did not start ({why})")
         except BaseException:
             if self._proc is not None and self._proc.poll() is None:
                 self._proc.kill()
@@ -237,6 +258,7 @@ class RecordingWriter:
         self._handed = 0  # blocks handed off (mirror of ring[R_WRITE])
         self._drops = [0] * len(DROP_KINDS)
         self._samples = 0
+        self._max_backlog = 0  # most blocks waiting for the writer process at once
         self._closed = False
         self._dead = False
         self._summary: dict[str, Any] | None = None
@@ -250,10 +272,21 @@ class RecordingWriter:
         """The block to fill next, or None when the ring is full (or the writer died)."""
         if self._dead or self._closed:
             return None
-        if self._handed - int(self._ring[R_READ]) >= self.layout.n_slots:
+        ring, n_slots = self._ring, self.layout.n_slots
+        backlog = self._handed - int(ring[R_READ])
+        if backlog > self._max_backlog:
+            self._max_backlog = backlog
+        if backlog >= n_slots:
             if self._proc.poll() is not None:
                 self._dead = True
-            return None
+                return None
+            if self.when_full == "drop":
+                return None
+            while self._handed - int(ring[R_READ]) >= n_slots:
+                if self._proc.poll() is not None:
+                    self._dead = True
+                    return None
+                time.sleep(0.0005)
         b = self._blocks[self._handed % self.layout.n_slots]
         b.nt = b.nh = b.nc = b.no = b.nx = 0
         b.t_due = math.inf
@@ -286,12 +319,18 @@ class RecordingWriter:
                     return
             self._mono_offset = t - time.monotonic()
             i = b.nt
-            b.tt[i] = t
-            b.tq[i] = q
-            b.tdq[i] = dq
-            b.ttau[i] = tau
-            b.tpos[i] = position
-            b.tquat[i] = quaternion
+            try:
+                b.tt[i] = t
+                b.tq[i] = q
+                b.tdq[i] = dq
+                b.ttau[i] = tau
+                b.tpos[i] = position
+                b.tquat[i] = quaternion
+            except (ValueError, TypeError) as exc:
+                n = self.layout.n_dof
+                raise ConfigurationError(
+                    f"recording tick: q, dq, tau must have shape ({n},), position (3,), "
+                    f"quaternion (4,): {exc}") from exc
             b.nt = i + 1
             self._samples += 1
             if i == 0:
@@ -337,9 +376,13 @@ class RecordingWriter:
                         self._drops[_HAND] += 1
                     return
             i = b.nh
-            b.ht[i] = t
-            b.hpos[i] = position4
-            b.hstrain[i] = strain3
+            try:
+                b.ht[i] = t
+                b.hpos[i] = position4
+                b.hstrain[i] = strain3
+            except (ValueError, TypeError) as exc:
+                raise ConfigurationError(
+                    f"recording hand: position must have shape (4,), strain (3,): {exc}") from exc
             b.nh = i + 1
             if b.nh == self.layout.hand:
                 self._handoff()
@@ -368,7 +411,12 @@ class RecordingWriter:
                 row = b.orows[i]
                 row[0] = t
                 row[1] = idx
-                row[2:] = pose
+                try:
+                    row[2:] = pose
+                except (ValueError, TypeError) as exc:
+                    raise ConfigurationError(
+                        f"recording tracker: pose of {name!r} must have shape (7,): {exc}"
+                    ) from exc
                 b.no = i + 1
                 if b.no == self.layout.tracker:
                     self._handoff()
@@ -438,6 +486,11 @@ class RecordingWriter:
     def closed(self) -> bool:
         return self._closed
 
+    @property
+    def alive(self) -> bool:
+        """Whether the writer process runs (a system call: not for every tick)."""
+        return self._summary is None and self._proc.poll() is None
+
     def flush(self) -> None:
         """Hand the current block off now (e.g. when ticks pause)."""
         with self._lock:
@@ -450,8 +503,10 @@ class RecordingWriter:
         -------
         dict
             ``path``, ``samples`` (ticks written), ``duration_s`` (first to last tick),
-            ``dropped`` (kind → count, plus ``total``), ``bytes`` (file size), ``messages``,
-            ``state`` ("closed"), ``error`` (None, or why the writer process failed).
+            ``dropped`` (kind → count, plus ``total``), ``dropped_total``, ``bytes`` (file
+            size), ``messages``,
+            ``max_backlog_blocks`` (of ``ring_blocks``: how far the writer process fell
+            behind), ``state`` ("closed"), ``error`` (None, or why the writer process failed).
         """
         with self._lock:
             if self._summary is not None:
@@ -465,7 +520,8 @@ class RecordingWriter:
         # the ring already, the writer process drains everything before it finishes
         try:
             assert proc.stdin is not None
-            proc.stdin.write(b"close\n")
+            final = dict(zip(DROP_KINDS, self._drops, strict=True))
+            proc.stdin.write(b"close " + json.dumps(final).encode() + b"\n")
             proc.stdin.close()
         except OSError:
             pass
@@ -497,8 +553,11 @@ class RecordingWriter:
             "samples": int(summary.get("samples", 0)),
             "duration_s": float(summary.get("duration_s", 0.0)),
             "dropped": drops,
+            "dropped_total": drops["total"],
             "bytes": size,
             "messages": int(summary.get("messages", 0)),
+            "max_backlog_blocks": self._max_backlog,
+            "ring_blocks": self.layout.n_slots,
             "state": summary.get("state", "failed"),
             "error": error if error is not None else summary.get("error"),
         }
@@ -534,6 +593,17 @@ def _abandon(proc: subprocess.Popen) -> None:
             proc.stdin.close()
     except OSError:
         pass
+
+
+def _worker_env() -> dict[str, str]:
+    """The environment of the writer process: this wamctl first on its path."""
+    import wamctl
+
+    env = dict(os.environ)
+    root = str(Path(wamctl.__file__).resolve().parent.parent)
+    old = env.get("PYTHONPATH", "")
+    env["PYTHONPATH"] = root + (os.pathsep + old if old else "")
+    return env
 
 
 def _anonymous_shared_fd(size: int) -> int:
