@@ -158,11 +158,15 @@ def learn_sigma(segments, goal, max_samples: int = 2000) -> np.ndarray:
         th[free] = th_free
         return sigma_objective(th, deltas, end_deltas)
 
+    # each dimension's variance is bounded by the largest squared deviation the MP showed in
+    # it: beyond that the dimension would only stop counting (the objective is flat there, so
+    # L-BFGS-B may wander off to σ → ∞ and the feature go blind along a moving dimension)
+    top = np.log(np.maximum(np.max(deltas * deltas, axis=0), floor))
     res = minimize(
         f,
         theta0[free],
         method="L-BFGS-B",
-        bounds=[(t - 25.0, t + 25.0) for t in theta0[free]],
+        bounds=[(t - 25.0, max(t, u)) for t, u in zip(theta0[free], top[free], strict=True)],
         options={"maxiter": 200},
     )
     theta = theta0.copy()

@@ -88,6 +88,13 @@ class Skill:
         cost of SVM/kernel training on long recordings).
     sigma_max_samples : int, default 2000
         See :func:`learning.features.learn_sigma`.
+    sigma_floor : float or mapping channel -> float, optional
+        Smallest standard deviation of each task dimension in ``Σ`` (a reading the paper
+        leaves open): a dimension the teacher held constant (e.g. the tool kept palm down)
+        gets a tiny learned ``Σ``, and its goal-distance feature then saturates at a
+        deviation far below what the robot's controller can hold, so the MP never "arrives".
+        The floor is the precision the reproduction can achieve (e.g. 1 cm, 0.05 for
+        quaternion components). Default: no floor.
     random_state : int, default 0
 
     Attributes
@@ -121,6 +128,7 @@ class Skill:
         standardize=False,
         max_samples_per_node=3000,
         sigma_max_samples=2000,
+        sigma_floor=None,
         random_state=0,
     ):
         self.graph = graph
@@ -132,6 +140,7 @@ class Skill:
         self.standardize = standardize
         self.max_samples_per_node = max_samples_per_node
         self.sigma_max_samples = sigma_max_samples
+        self.sigma_floor = sigma_floor
         self.random_state = random_state
 
     def get_params(self, deep: bool = False) -> dict:
@@ -147,6 +156,7 @@ class Skill:
                 "standardize",
                 "max_samples_per_node",
                 "sigma_max_samples",
+                "sigma_floor",
                 "random_state",
             )
         }
@@ -238,7 +248,9 @@ class Skill:
                         times.append(demo.time[seg.slice])
             goal = self._learn_goal(pieces, times)
             self.goals_[lab] = goal
-            self.sigmas_[lab] = learn_sigma(pieces, goal, self.sigma_max_samples)
+            sigma = learn_sigma(pieces, goal, self.sigma_max_samples)
+            floor = self._sigma_floor(mp, demos[0])
+            self.sigmas_[lab] = sigma if floor is None else np.maximum(sigma, floor**2)
 
         # 2. graph
         if self.graph == "global":
@@ -287,6 +299,19 @@ class Skill:
             self.fast_.append(compile_fast(est))
         self._build_runtime()
         return self
+
+    def _sigma_floor(self, mp, demo) -> np.ndarray | None:
+        """Per task dimension, the smallest standard deviation Σ may have (or None)."""
+        f = self.sigma_floor
+        if f is None:
+            return None
+        widths = []
+        for ch, dims in mp.task_channels:
+            w = len(dims) if dims is not None else demo.channel(ch).reshape(len(demo), -1).shape[1]
+            v = f.get(ch) if isinstance(f, Mapping) else f
+            widths.append(np.full(w, 0.0 if v is None else float(v)))
+        out = np.concatenate(widths) if widths else np.zeros(0)
+        return out if np.any(out > 0) else None
 
     def _learn_goal(self, pieces, times) -> np.ndarray:
         if self.goal_method == "paper":

@@ -41,7 +41,8 @@ from wamctl.control import LockstepClock
 from wamctl.control.apps import run_gravity_compensation
 from wamctl.errors import ConfigurationError, ControlError
 from wamctl.mp_library import MPLibraryFile, load_library
-from wamctl.playback.mode import MoveToMode, PlayMode
+from wamctl.dynamics.ik import tool_ik
+from wamctl.playback.mode import JointMoveMode, PlayMode
 from wamctl.playback.train import load_trained_skill, save_trained_skill, train_skill
 from wamctl.puck.properties import MotorMode, SafetyMode
 from wamctl.session.hand_init import HandInitMode
@@ -227,8 +228,8 @@ def run_demo(dispatcher: Any, server: Any, *, options: DemoOptions | None = None
     switch = ModeSwitch(teach)
     # the arm starts folded in its home pose: it is brought to the task's start first (not a
     # demonstration: nothing is recorded), then floats in gravity compensation for the human
-    to_start = MoveToMode(dyn, switch, teach, position=task.start,
-                          orientation=np.asarray(task.orientation))
+    q_start = tool_ik(dyn, task.start, np.asarray(task.orientation))
+    to_start = JointMoveMode(dyn, switch, teach, q_start)
     switch.mode = HandInitMode(dyn, hand, switch, to_start)
     holder: dict[str, Any] = {}
     human = _human(task, world, opts.seed, holder)
@@ -288,9 +289,7 @@ def run_demo(dispatcher: Any, server: Any, *, options: DemoOptions | None = None
     play = PlayMode(loaded, dyn, library=loaded_lib, hand=hand, autostart=True,
                     quit_when_done=True, max_seconds=opts.play_seconds, final_hold=1.0)
     switch = ModeSwitch(play)
-    switch.mode = MoveToMode(dyn, switch, play, position=task.start,
-                             orientation=np.asarray(task.orientation), hand=hand,
-                             hand_action="open")
+    switch.mode = JointMoveMode(dyn, switch, play, q_start, hand=hand, hand_action="open")
     session = Session(wam, switch, LockstepClock(), activate_timeout=10.0)
     summary = session.run()
     stats.add(summary)

@@ -5,8 +5,11 @@ and leaves the rest free (paper, "Setting": an MP drives *its* task variables to
 Per tick, with the tool Jacobian ``J`` (6 × n, base axes, at the tool) and the measured
 joint velocities ``dq``::
 
-    v*  = gain · e  on the controlled rows (position error; orientation error as a rotation
-          vector), norm-limited;  0 on the free rows
+    v*  = gain · e + ki · ∫e  on the controlled rows (position error; orientation error as a
+          rotation vector), norm-limited;  0 on the free rows. The integral (clamped, reset
+          when the MP starts) removes the steady error that joint friction and the model's
+          mismatch leave against a pure spring — the arrival at a goal is what the next
+          transition classifier waits for.
     F   = D (v* − J dq) + F_c                   F_c: the MP's constant tool-frame wrench, in
                                                 base axes (e.g. the bulb's upward pull)
     τ   = Jᵀ F − null_damping · N dq + τ_limits + g(q)
@@ -47,14 +50,20 @@ class MPController:
     damping, angular_damping, null_damping : float
     joint_limits : array (n, 2), optional
     limit_margin, limit_gain : float
+    integral_gain : float
+        ``ki`` [1/s] of the integral term (0: a pure spring-damper).
+    max_integral_speed, max_integral_angular_speed : float
+        Clamp of ``ki · ∫e`` [m/s, rad/s] (so its force is at most ``D`` times that).
     """
 
     def __init__(self, dynamics: Any, *, position: Any = None, orientation: Any = None,
                  force: Any = None, torque: Any = None, gain: float = 3.0,
                  max_speed: float = 0.25, max_angular_speed: float = 0.8,
-                 damping: float = 150.0, angular_damping: float = 3.0,
+                 damping: float = 150.0, angular_damping: float = 6.0,
                  null_damping: float = 0.5, joint_limits: Any = None,
-                 limit_margin: float = 0.15, limit_gain: float = 20.0) -> None:
+                 limit_margin: float = 0.15, limit_gain: float = 20.0,
+                 integral_gain: float = 2.0, max_integral_speed: float = 0.05,
+                 max_integral_angular_speed: float = 0.15) -> None:
         self.dynamics = dynamics
         self.data = dynamics.new_data() if hasattr(dynamics, "new_data") else None
         n = int(getattr(dynamics, "nq", 7))
@@ -80,12 +89,19 @@ class MPController:
         self.joint_limits = np.asarray(joint_limits, float).reshape(n, 2)
         self.limit_margin = float(limit_margin)
         self.limit_gain = float(limit_gain)
+        self.integral_gain = float(integral_gain)
+        self.max_integral = np.array([max_integral_speed] * 3 + [max_integral_angular_speed] * 3)
+        self._integral = np.zeros(6)
         self._v = np.zeros(6)
         self._F = np.zeros(6)
         self._wb = np.zeros(6)
         self.out = np.zeros(n)
         self.position_error = 0.0 if self.goal_position is None else np.inf
         self.orientation_error = 0.0 if self.goal_orientation is None else np.inf
+
+    def reset(self) -> None:
+        """Forget the integral (the MP starts again)."""
+        self._integral[:] = 0.0
 
     @property
     def controls_arm(self) -> bool:
@@ -100,6 +116,7 @@ class MPController:
         J = dyn.jacobian(q, data) if data is not None else dyn.jacobian(q)
         v = self._v
         v[:] = 0.0
+        ki, acc, dt = self.integral_gain, self._integral, state.period
         if self.goal_position is not None:
             e = self.goal_position - T[:3, 3]
             self.position_error = float(np.linalg.norm(e))
@@ -107,6 +124,10 @@ class MPController:
             s = float(np.linalg.norm(v[:3]))
             if s > self.max_speed:
                 v[:3] *= self.max_speed / s
+            elif ki > 0.0:  # integrate near the goal only (no wind-up on the way)
+                acc[:3] += ki * dt * e
+                np.clip(acc[:3], -self.max_integral[:3], self.max_integral[:3], out=acc[:3])
+                v[:3] += acc[:3]
         if self.goal_orientation is not None:
             e = rotation_vector(self.goal_orientation @ T[:3, :3].T)
             self.orientation_error = float(np.linalg.norm(e))
@@ -114,6 +135,10 @@ class MPController:
             s = float(np.linalg.norm(v[3:]))
             if s > self.max_angular_speed:
                 v[3:] *= self.max_angular_speed / s
+            elif ki > 0.0:
+                acc[3:] += ki * dt * e
+                np.clip(acc[3:], -self.max_integral[3:], self.max_integral[3:], out=acc[3:])
+                v[3:] += acc[3:]
         Jdq = J @ dq
         F = self._F
         np.subtract(v, Jdq, out=F)

@@ -33,7 +33,7 @@ from wamctl.playback.skill_block import SkillBlock
 from wamctl.session.modes import Mode, refuse
 from wamctl.teach.mode import send_hand_command
 
-__all__ = ["MoveToMode", "PlayMode"]
+__all__ = ["JointMoveMode", "MoveToMode", "PlayMode"]
 
 
 class PlayMode(Mode):
@@ -302,3 +302,64 @@ class MoveToMode(Mode):
     def status(self) -> dict[str, Any]:
         return {"mode": self.name, "position_error_m": self.controller.position_error,
                 "next": self.then.name}
+
+
+class JointMoveMode(Mode):
+    """Move the joints to ``q_goal`` on a minimum-jerk path (PID + gravity), then hand over.
+
+    Parameters
+    ----------
+    dynamics : WamDynamics
+    switch : ModeSwitch
+    then : Mode
+    q_goal : array (n,)
+    speed : float
+        Peak joint speed of the path [rad/s] (the duration follows from the largest move).
+    settle : float
+        Seconds held at the goal before ``then`` takes over.
+    hand, hand_action : optional
+        A hand command sent on the first tick.
+    """
+
+    name = "joint_move"
+
+    def __init__(self, dynamics: Any, switch: Any, then: Mode, q_goal: Any, *,
+                 speed: float = 0.6, settle: float = 0.5, hand: Any = None,
+                 hand_action: str | None = None) -> None:
+        self.dynamics = dynamics
+        self.switch = switch
+        self.then = then
+        self.q_goal = np.asarray(q_goal, dtype=float)
+        self.speed = float(speed)
+        self.settle = float(settle)
+        self.hand = hand
+        self.hand_action = hand_action
+        self.block: Any = None
+        self._end = 0.0
+        self._sent = False
+
+    def enter(self, state: ControlState) -> None:
+        from wamctl.control.blocks import JointTrajectory
+
+        q0 = state.q.copy()
+        dist = float(np.max(np.abs(self.q_goal - q0)))
+        duration = max(0.5, 1.875 * dist / self.speed)  # min-jerk peak = 1.875 × mean
+        u = np.linspace(0.0, 1.0, 200)
+        s = 10 * u**3 - 15 * u**4 + 6 * u**5
+        path = q0 + np.outer(s, self.q_goal - q0)
+        self.block = JointTrajectory(u * duration, path, self.dynamics)
+        self.block.reset(state)
+        self._end = float(state.t) + duration + self.settle
+
+    def update(self, state: ControlState) -> np.ndarray:
+        return self.block.update(state)
+
+    def after_tick(self, state: ControlState) -> None:
+        if not self._sent and self.hand is not None and self.hand_action is not None:
+            self._sent = True
+            send_hand_command(self.hand, self.hand_action)
+        if float(state.t) >= self._end and self.switch.pending is None:
+            self.switch.request(self.then)
+
+    def status(self) -> dict[str, Any]:
+        return {"mode": self.name, "next": self.then.name}

@@ -228,6 +228,7 @@ class SkillBlock:
         mp = self.runner.step(self._observe(state, T))
         if mp != self.active_mp:
             self.active_mp = mp
+            self.controllers[mp].reset()
             x = self.tool_position
             if len(self.switches) < self.max_switches:
                 self.switches.append(Switch(float(state.t), int(state.tick), mp,

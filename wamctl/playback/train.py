@@ -29,6 +29,10 @@ from wamctl.mp_library import MPLibraryFile
 __all__ = ["load_trained_skill", "save_trained_skill", "train_skill"]
 
 GRAPHS = ("global", "local", "full")
+#: Smallest standard deviation of a task dimension in an MP's goal-distance Σ, per space: what
+#: the playback controllers can hold (≈ 1 cm; ≈ 0.06 rad of orientation in quaternion
+#: components; 0.1 rad of a finger). See ``learning.Skill(sigma_floor=...)``.
+SIGMA_FLOOR = {"tool_position": 0.01, "tool_orientation": 0.03, "hand": 0.1}
 CLASSIFIERS = ("svm", "lr", "klr", "ivm", "gmm")
 
 
@@ -95,7 +99,7 @@ def train_skill(demos: Sequence[Any], library: MPLibraryFile, *, graph: str = "g
 
     def fit(ds: list[Any]) -> Any:
         return Skill(graph=graph, classifier=classifier, classifier_params=classifier_params,
-                     random_state=seed).fit(ds, lib)
+                     sigma_floor=dict(SIGMA_FLOOR), random_state=seed).fit(ds, lib)
 
     skill = fit(demos)
     report: dict[str, Any] = {
