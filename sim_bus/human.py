@@ -13,12 +13,13 @@ after every physics step,
 * turns it with a **rotational spring-damper** toward a target orientation: the task's
   reference orientation twisted about the tool axis (z) by the step's ``twist``; the tool
   axis itself is held (a person keeps the hand upright);
-* optionally steadies the **elbow** with a second, light hand (a weak spring-damper on the
-  elbow body toward where the elbow was when the active segment began), as people steady a
-  7-DOF arm whose elbow would otherwise swing in the null space. It is **off** by default
-  (``elbow_stiffness = elbow_damping = 0``): in the pick_place runs the elbow did not swing,
-  and an elbow anchored per segment fights the tool hand (5 N·m of wrist torque, 0.3 rad of
-  tool tilt measured with 100 N/m);
+* steadies the **elbow** with a second, light hand, as people steady a 7-DOF arm: pushed
+  only at the tool, the arm drifts in its null space (the elbow swivels about the
+  shoulder-wrist line) until a wrist joint hits its stop (J5 at 1.24 rad was measured) and
+  the tool can no longer be turned. The elbow hand pushes the elbow along its swivel circle
+  only (tangent to it, so it does not fight the tool hand) toward the swivel angle the arm
+  had when the human took hold of it: ``elbow_stiffness`` [N per rad of swivel],
+  ``elbow_damping`` [N·s/m along the tangent]; ``elbow_stiffness = 0`` turns it off;
 * presses the teach session's keys through ``press(cmd) -> reply`` (the teach socket's
   JSON objects: ``start``, ``mark``, ``hand``, ``stop``).
 
@@ -61,6 +62,7 @@ from wamctl.models import config as C
 
 __all__ = [
     "PALM_DOWN",
+    "REST_POSTURE",
     "HumanStep",
     "HumanTask",
     "VirtualHuman",
@@ -68,13 +70,18 @@ __all__ = [
     "tool_ik",
 ]
 
-#: Tool orientation "palm down": tool z along world -z, tool x along world x.
-PALM_DOWN = ((1.0, 0.0, 0.0), (0.0, -1.0, 0.0), (0.0, 0.0, -1.0))
+#: Tool orientation "palm down": tool z along world -z, tool x along world -x (what the arm
+#: has with J1 = J3 = J5 = J7 = 0 and the pitch joints summing to π: mid-range wrist joints).
+PALM_DOWN = ((-1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, -1.0))
+#: A rest posture for :func:`tool_ik` (elbow up, wrist mid-range, palm down).
+REST_POSTURE = (0.0, 0.6, 0.0, 2.0, 0.0, 0.54, 0.0)
 
 _HAND_ACTIONS = ("close", "open", "spread")
 _WAITS = ("closed", "open")
-#: Elbow body (its frame origin is the elbow joint's centre).
+#: Elbow, shoulder centre (J1-J3 axes meet) and wrist centre (J5-J7 axes meet) bodies.
 ELBOW_BODY = "wam_link4"
+SHOULDER_BODY = "wam_link1"
+WRIST_BODY = "wam_link6"
 
 
 def _rot(R: Any) -> np.ndarray:
@@ -125,6 +132,12 @@ class HumanStep:
         step never switches early (it is held ``final_hold`` s within ``tolerance``).
     switch_range : (float, float), optional
         Default: the task's.
+    max_force : float, optional
+        Force limit of the tool hand during this step [N] (default: the human's
+        ``max_force``): a gentle push, e.g. to set an object down on the table. A step that is
+        reached (not switched early) also counts as reached when the tool has stopped
+        (< 5 mm/s for 0.2 s) within ``3 * tolerance`` of the goal once the path is done -- the
+        hand felt the object touch down.
     """
 
     name: str
@@ -135,8 +148,11 @@ class HumanStep:
     noise: float | None = None
     early: bool = True
     switch_range: tuple[float, float] | None = None
+    max_force: float | None = None
 
     def __post_init__(self) -> None:
+        if self.max_force is not None and not self.max_force > 0:
+            raise ConfigurationError(f"step {self.name!r}: max_force must be > 0")
         g = np.array(self.goal, dtype=float).reshape(3)
         g.setflags(write=False)
         object.__setattr__(self, "goal", g)
@@ -184,6 +200,8 @@ class HumanTask:
         Mean twist rate [rad/s].
     tolerance : float
         Goal reached [m] (last step, non-early steps, the start).
+    angle_tolerance : float
+        ... and the orientation within this [rad].
     final_hold : float
         Seconds the last step is held within ``tolerance`` before ``stop``.
     settle : float
@@ -206,6 +224,7 @@ class HumanTask:
     speed: float = 0.15
     turn_speed: float = 0.6
     tolerance: float = 0.01
+    angle_tolerance: float = 0.05
     final_hold: float = 0.3
     settle: float = 0.3
     step_timeout: float = 6.0
@@ -231,7 +250,7 @@ class HumanTask:
         for name in ("goal_noise", "twist_noise"):
             if getattr(self, name) < 0:
                 raise ConfigurationError(f"{name} must be >= 0")
-        for name in ("speed", "turn_speed", "tolerance"):
+        for name in ("speed", "turn_speed", "tolerance", "angle_tolerance"):
             if not getattr(self, name) > 0:
                 raise ConfigurationError(f"{name} must be > 0")
 
@@ -252,11 +271,19 @@ class HumanTask:
 GRASP_HEIGHT = 0.175
 #: Clearance of the approach and carry heights above the grasp height [m].
 APPROACH_HEIGHT = 0.12
+#: ``place_B`` aims this far below the grasp height [m], pushing with at most PLACE_FORCE [N]:
+#: the cube is set down on the table before the hand opens. (Opened in the air, the fingertip
+#: hooks under the cube drag it 10-15 cm across the table; pressed down with the full 40 N, the
+#: opening fingers fling it.)
+PLACE_DEPTH = 0.01
+PLACE_FORCE = 10.0
 
 
 def pick_place_task(scene: Any, *, demonstrations: int = 5, start=(0.45, 0.0, 0.45),
                     goal_noise: float = 0.01, grasp_noise: float = 0.004,
-                    switch_range=(0.60, 0.95), speed: float = 0.15) -> HumanTask:
+                    switch_range=(0.60, 0.95), speed: float = 0.15,
+                    grasp_height: float = GRASP_HEIGHT, place_depth: float = PLACE_DEPTH,
+                    place_force: float = PLACE_FORCE) -> HumanTask:
     """The pick and place of the ``pick_place`` scene, in five MPs, palm down.
 
     ========== ======================================= ======= ======= =====
@@ -265,11 +292,12 @@ def pick_place_task(scene: Any, *, demonstrations: int = 5, start=(0.45, 0.0, 0.
     reach_A    above A: (ax, ay, zc + 0.175 + 0.12)    -       -       yes
     descend_A  at A:    (ax, ay, zc + 0.175)           -       -       no
     carry_B    above B: (bx, by, zc + 0.175 + 0.12)    close   closed  yes
-    place_B    at B:    (bx, by, zc + 0.175 + 0.003)   -       -       no
+    place_B    at B:    (bx, by, zc + 0.175 - 0.01)    -       -       no (*)
     retreat    above B: (bx, by, zc + 0.175 + 0.12)    open    open    last
     ========== ======================================= ======= ======= =====
 
-    ``zc`` = the cube's centre height (half its edge). The grasp-critical steps
+    ``zc`` = the cube's centre height (half its edge). (*) ``place_B`` is pushed with at most
+    10 N and is reached when the cube touches down (the tool stops). The grasp-critical steps
     (``descend_A``, ``place_B``) are reached, not switched early, and perturbed by the
     smaller ``grasp_noise`` (a person aligns the hand on the object); the others by
     ``goal_noise``. Between demonstrations the cube is put back at A and the hand opened.
@@ -285,6 +313,13 @@ def pick_place_task(scene: Any, *, demonstrations: int = 5, start=(0.45, 0.0, 0.
     switch_range : (float, float)
     speed : float
         Mean tool speed [m/s].
+    grasp_height : float
+        Palm above the cube's centre at the grasp [m].
+    place_depth, place_force : float
+        ``place_B`` aims this far below the grasp height [m] with at most this force [N]: the
+        human sets the cube down on the table (it sits ~2 cm higher in the closed hand than
+        where it was picked) and feels it touch down (the step is reached when the tool
+        stops), then holds still and opens the hand.
 
     Returns
     -------
@@ -293,13 +328,14 @@ def pick_place_task(scene: Any, *, demonstrations: int = 5, start=(0.45, 0.0, 0.
     a = np.asarray(scene.start, dtype=float)
     zc = float(scene.options["size"]) / 2
     bx, by = (float(v) for v in scene.options["place_b"])
-    zg = zc + GRASP_HEIGHT
+    zg = zc + grasp_height
     zu = zg + APPROACH_HEIGHT
     steps = (
         HumanStep("reach_A", (a[0], a[1], zu)),
         HumanStep("descend_A", (a[0], a[1], zg), noise=grasp_noise, early=False),
         HumanStep("carry_B", (bx, by, zu), hand="close", wait="closed"),
-        HumanStep("place_B", (bx, by, zg + 0.003), noise=grasp_noise, early=False),
+        HumanStep("place_B", (bx, by, zg - place_depth), noise=grasp_noise, early=False,
+                  max_force=place_force),
         HumanStep("retreat", (bx, by, zu), hand="open", wait="open"),
     )
     return HumanTask(steps, start=start, demonstrations=demonstrations, goal_noise=goal_noise,
@@ -322,7 +358,8 @@ def tool_ik(world: Any, position: Any, orientation: Any = PALM_DOWN, q0: Any = N
     position : array_like, shape (3,)
     orientation : array_like, shape (3, 3)
     q0 : array_like, shape (7,), optional
-        Initial guess (default: a mid-workspace pose, elbow up).
+        Initial guess and rest posture: the null-space of the 6-D task is pulled toward it
+        (default :data:`REST_POSTURE`), so the solution stays near it (mid-range joints).
     iterations : int
     tol : float
         On the 6-D error norm.
@@ -345,11 +382,12 @@ def tool_ik(world: Any, position: Any, orientation: Any = PALM_DOWN, q0: Any = N
     lim = np.asarray(C.JOINT_LIMITS)
     p_goal = np.asarray(position, dtype=float).reshape(3)
     q_goal = _quat(_rot(orientation))
-    q = np.array([0.0, 0.6, 0.0, 1.8, 0.0, 0.4, 0.0] if q0 is None else q0, dtype=float)
+    q = np.array(REST_POSTURE if q0 is None else q0, dtype=float)
+    q_rest = q.copy()
     jp, jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
     e = np.zeros(6)
     cur, er = np.empty(4), np.empty(3)
-    for _ in range(iterations):
+    for it in range(iterations):
         d.qpos[qadr] = q
         mujoco.mj_kinematics(m, d)
         mujoco.mj_comPos(m, d)
@@ -357,11 +395,12 @@ def tool_ik(world: Any, position: Any, orientation: Any = PALM_DOWN, q0: Any = N
         cur[:] = d.xquat[bid]
         mujoco.mju_subQuat(er, q_goal, cur)  # cur * quat(er) = goal, er in the tool frame
         e[3:] = d.xmat[bid].reshape(3, 3) @ er
-        if float(e @ e) < tol * tol:
+        if float(e @ e) < tol * tol and it > 20:
             break
         mujoco.mj_jacBody(m, d, jp, jr, bid)
         J = np.vstack([jp[:, vadr], jr[:, vadr]])
-        dq = J.T @ np.linalg.solve(J @ J.T + 1e-4 * np.eye(6), e)
+        Jp = J.T @ np.linalg.inv(J @ J.T + 1e-4 * np.eye(6))
+        dq = Jp @ e + 0.2 * (np.eye(7) - Jp @ J) @ (q_rest - q)
         q = np.clip(q + dq, lim[:, 0] + 1e-3, lim[:, 1] - 1e-3)
     if np.linalg.norm(e[:3]) > 1e-3 or np.linalg.norm(e[3:]) > 1e-3:
         raise ConfigurationError(
@@ -433,7 +472,11 @@ class VirtualHuman:
     rot_stiffness, rot_damping, max_torque : float
         Rotational spring [N·m/rad], damper [N·m·s/rad], torque limit [N·m].
     elbow_stiffness, elbow_damping, elbow_max_force : float
-        The steadying hand on the elbow [N/m], [N·s/m], [N]; stiffness 0 = no elbow hand.
+        The steadying hand on the elbow: [N/rad of swivel], [N·s/m], [N]; stiffness 0 = no
+        elbow hand.
+    elbow_swivel : float, optional
+        Swivel angle the elbow hand holds [rad] (0 = the elbow in the vertical plane through
+        the shoulder-wrist line, above it); default: the arm's at :meth:`attach`.
     start_retries : int
         Times a refused ``start`` is pressed again (0.5 s apart) before going on.
     deferred_press : bool
@@ -461,8 +504,9 @@ class VirtualHuman:
                  seed: int = 0, stiffness: float = 4000.0, damping: float = 120.0,
                  max_force: float = 40.0, rot_stiffness: float = 60.0,
                  rot_damping: float = 2.0, max_torque: float = 5.0,
-                 elbow_stiffness: float = 0.0, elbow_damping: float = 0.0,
-                 elbow_max_force: float = 10.0, start_retries: int = 20,
+                 elbow_stiffness: float = 40.0, elbow_damping: float = 10.0,
+                 elbow_max_force: float = 10.0, elbow_swivel: float | None = None,
+                 start_retries: int = 20,
                  deferred_press: bool = False, release_when_done: bool = False) -> None:
         if not callable(press):
             raise ConfigurationError("press must be callable: press(cmd) -> reply")
@@ -488,6 +532,11 @@ class VirtualHuman:
 
         self._tool = world.body_id(C.TOOL_FRAME)
         self._elbow = world.body_id(ELBOW_BODY)
+        self._shoulder = world.body_id(SHOULDER_BODY)
+        self._wrist = world.body_id(WRIST_BODY)
+        self._Ts = np.eye(4)
+        self._Tw = np.eye(4)
+        self.elbow_swivel = None if elbow_swivel is None else float(elbow_swivel)
         self._q_ref = _quat(task.orientation)
         self._T = np.eye(4)
         self._Te = np.eye(4)
@@ -525,12 +574,18 @@ class VirtualHuman:
         self._f = 1.0
         self._t_step = 0.0
         self._tries = 0
+        self._ang_err = 0.0
+        self._fmax_now = self.fmax
+        self._speed = 0.0
+        self._still = math.nan
 
     # ------------------------------------------------------------------ public API
     def attach(self) -> VirtualHuman:
         """Start: add the step hook; the first thing the human does is go to the start."""
         if self._attached:
             raise ConfigurationError("this VirtualHuman is already attached")
+        if self.elbow_swivel is None:
+            self.elbow_swivel = self.swivel()
         self.world.add_step_hook(self._on_step)
         self._attached = True
         if self.phase == "idle":
@@ -545,6 +600,33 @@ class VirtualHuman:
         self._attached = False
         self.world.apply_external_wrench(self._tool, self._zero6)
         self.world.apply_external_wrench(self._elbow, self._zero6)
+
+    def swivel(self) -> float:
+        """The elbow's swivel angle now [rad] (see ``elbow_swivel``)."""
+        return self._swivel_geometry()[0]
+
+    def _swivel_geometry(self) -> tuple[float, float, float, float]:
+        """(swivel angle, tangent x, y, z at the elbow) from the last forward pass."""
+        w = self.world
+        S = w.body_pose(self._shoulder, out=self._Ts)
+        W = w.body_pose(self._wrist, out=self._Tw)
+        E = w.body_pose(self._elbow, out=self._Te)
+        sx, sy, sz = S[0, 3], S[1, 3], S[2, 3]
+        ux, uy, uz = W[0, 3] - sx, W[1, 3] - sy, W[2, 3] - sz
+        n = math.sqrt(ux * ux + uy * uy + uz * uz) or 1.0
+        ux, uy, uz = ux / n, uy / n, uz / n
+        ex, ey, ez = E[0, 3] - sx, E[1, 3] - sy, E[2, 3] - sz
+        d = ex * ux + ey * uy + ez * uz
+        rx, ry, rz = ex - d * ux, ey - d * uy, ez - d * uz  # elbow off the line
+        # reference: world up, projected off the line
+        ax, ay, az = -uz * ux, -uz * uy, 1.0 - uz * uz
+        # tangent of increasing swivel: u x r
+        tx, ty, tz = uy * rz - uz * ry, uz * rx - ux * rz, ux * ry - uy * rx
+        cos_ = rx * ax + ry * ay + rz * az
+        sin_ = tx * ax + ty * ay + tz * az
+        phi = -math.atan2(sin_, cos_)  # angle from the reference to r about u
+        tn = math.sqrt(tx * tx + ty * ty + tz * tz) or 1.0
+        return phi, tx / tn, ty / tn, tz / tn
 
     @property
     def attached(self) -> bool:
@@ -641,6 +723,7 @@ class VirtualHuman:
     # ------------------------------------------------------------------ phases
     def _begin_to_start(self, t: float, first: bool = False) -> None:
         self.phase = "to_start"
+        self._fmax_now = self.fmax
         self.step_name = None
         self._plan(t, self.task.start, 0.0, from_here=first, first=first)
         self._since = math.nan
@@ -695,13 +778,18 @@ class VirtualHuman:
         if s.wait is not None:
             self.phase = "wait"
             self._timer = t
-            self._plan(t, self._tp, self._twist_now)  # hold still where the target is
+            # hold still where the hand is (a step that pressed on something lets go of it)
+            self._fmax_now = self.fmax
+            self._plan(t, self._T[:3, 3].copy(), self._twist_now, from_here=True, first=True)
         else:
             self._begin_move(t)
 
     def _begin_move(self, t: float) -> None:
         k = self._k
         self.phase = "move"
+        mf = self.task.steps[k].max_force
+        self._fmax_now = self.fmax if mf is None else min(self.fmax, float(mf))
+        self._still = math.nan
         w = self.world
         w.tool_pose(out=self._T)
         self._x0[:] = self._T[:3, 3]
@@ -734,16 +822,26 @@ class VirtualHuman:
         a = w.finger_inner_angles(out=self._fingers)
         if cond == "open":
             ok = a[0] < 0.1 and a[1] < 0.1 and a[2] < 0.1
-        else:  # "closed": stopped closing, and closed some way
-            v = w.finger_inner_velocities(out=self._fingers_v)
-            ok = (abs(v[0]) < 0.05 and abs(v[1]) < 0.05 and abs(v[2]) < 0.05
-                  and a[0] + a[1] + a[2] > 0.6)
-        if not ok:
-            self._since = math.nan
-            return False
-        if self._since != self._since:  # nan
+            if not ok:
+                self._since = math.nan
+                return False
+            if self._since != self._since:  # nan
+                self._since = t
+            return t - self._since >= 0.1
+        # "closed": closed some way, and no finger moved more than 0.01 rad in 0.1 s (a
+        # stalled finger may buzz, so not an instantaneous velocity)
+        ref = self._fingers_v
+        if self._since != self._since:
             self._since = t
-        return t - self._since >= 0.1
+            ref[:] = a
+            return False
+        if t - self._since < 0.1:
+            return False
+        still = (abs(a[0] - ref[0]) < 0.01 and abs(a[1] - ref[1]) < 0.01
+                 and abs(a[2] - ref[2]) < 0.01)
+        self._since = t
+        ref[:] = a
+        return still and a[0] + a[1] + a[2] > 0.6
 
     # ------------------------------------------------------------------ the step hook
     def _on_step(self, world: Any) -> None:
@@ -788,14 +886,16 @@ class VirtualHuman:
         T = world.tool_pose(out=self._T)
         v = world.body_velocity(self._tool, out=self._v)
         x0, x1, x2 = T[0, 3], T[1, 3], T[2, 3]
+        self._speed = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
 
         # ---- the spring-damper wrench
         fx = self.k * (tp0 - x0) + self.d * (tv0 - v[0])
         fy = self.k * (tp1 - x1) + self.d * (tv1 - v[1])
         fz = self.k * (tp2 - x2) + self.d * (tv2 - v[2])
         fn = math.sqrt(fx * fx + fy * fy + fz * fz)
-        if fn > self.fmax:
-            sc = self.fmax / fn
+        fmax = self._fmax_now
+        if fn > fmax:
+            sc = fmax / fn
             fx, fy, fz = fx * sc, fy * sc, fz * sc
         qt = self._qt
         qt[:] = seg.q0
@@ -808,6 +908,7 @@ class VirtualHuman:
         e1 = T[1, 0] * er[0] + T[1, 1] * er[1] + T[1, 2] * er[2]
         e2 = T[2, 0] * er[0] + T[2, 1] * er[1] + T[2, 2] * er[2]
         ww = seg.w_world
+        self._ang_err = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
         tx = self.kr * e0 + self.dr * (ww[0] * sdot - v[3])
         ty = self.kr * e1 + self.dr * (ww[1] * sdot - v[4])
         tz = self.kr * e2 + self.dr * (ww[2] * sdot - v[5])
@@ -819,19 +920,21 @@ class VirtualHuman:
         wr[0], wr[1], wr[2], wr[3], wr[4], wr[5] = fx, fy, fz, tx, ty, tz
         world.apply_external_wrench(self._tool, wr, point=T[:3, 3])
         if self.ke > 0.0:
-            Te = world.body_pose(self._elbow, out=self._Te)
+            phi, ux, uy, uz = self._swivel_geometry()
             ve = world.body_velocity(self._elbow, out=self._ve)
-            el = seg.elbow
-            ex = self.ke * (el[0] - Te[0, 3]) - self.de * ve[0]
-            ey = self.ke * (el[1] - Te[1, 3]) - self.de * ve[1]
-            ez = self.ke * (el[2] - Te[2, 3]) - self.de * ve[2]
-            en = math.sqrt(ex * ex + ey * ey + ez * ez)
-            if en > self.femax:
-                sc = self.femax / en
-                ex, ey, ez = ex * sc, ey * sc, ez * sc
+            dphi = self.elbow_swivel - phi
+            if dphi > math.pi:
+                dphi -= 2 * math.pi
+            elif dphi < -math.pi:
+                dphi += 2 * math.pi
+            f = self.ke * dphi - self.de * (ve[0] * ux + ve[1] * uy + ve[2] * uz)
+            if f > self.femax:
+                f = self.femax
+            elif f < -self.femax:
+                f = -self.femax
             we = self._we
-            we[0], we[1], we[2] = ex, ey, ez
-            world.apply_external_wrench(self._elbow, we, point=Te[:3, 3])
+            we[0], we[1], we[2] = f * ux, f * uy, f * uz
+            world.apply_external_wrench(self._elbow, we, point=self._Te[:3, 3])
 
         # ---- the script
         if phase == "move":
@@ -839,7 +942,8 @@ class VirtualHuman:
         elif phase == "to_start":
             g = seg.p1
             dx, dy, dz = g[0] - x0, g[1] - x1, g[2] - x2
-            near = tau >= 1.0 and dx * dx + dy * dy + dz * dz < self.task.tolerance ** 2
+            near = (tau >= 1.0 and dx * dx + dy * dy + dz * dz < self.task.tolerance ** 2
+                    and self._ang_err < self.task.angle_tolerance)
             if near:
                 if self._since != self._since:
                     self._since = t
@@ -892,8 +996,16 @@ class VirtualHuman:
                     log.timeouts.append(task.steps[k].name)
                 self._enter_step(k + 1, t)
             return
-        # reach the goal (and hold it, for the last step)
-        if tau >= 1.0 and err < task.tolerance:
+        # reach the goal (and hold it, for the last step); blocked = the hand felt contact
+        blocked = False
+        if tau >= 1.0 and self._speed < 0.005 and err < 3 * task.tolerance:
+            if self._still != self._still:
+                self._still = t
+            blocked = t - self._still >= 0.2
+        else:
+            self._still = math.nan
+        if tau >= 1.0 and (err < task.tolerance or blocked) \
+                and self._ang_err < task.angle_tolerance:
             if self._since != self._since:
                 self._since = t
             hold = task.final_hold if last else 0.0

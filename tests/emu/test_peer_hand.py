@@ -96,6 +96,7 @@ def test_strain_gauge_rises_on_an_object(peer):
         w = server.world
         m, d = w.model, w.data
         m.opt.gravity[:] = 0
+        m.geom_size[m.geom("object_geom").id] = 0.025  # a 5 cm cube: between the fingertips
         w.set_arm_joint_positions([0.0, 0.6, 0.0, 1.6, 0.0, 0.5, 0.0])  # hand clear of the arm
         T = w.body_pose("bhand_palm")
         a = m.jnt_qposadr[m.joint("object_free").id]

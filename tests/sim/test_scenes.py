@@ -138,4 +138,4 @@ def test_pick_place_object_rests_at_a():
     w = World("pick_place", seed=0)
     w.step(200)
     p = w.body_pose("object")[:3, 3]
-    np.testing.assert_allclose(p, [0.55, -0.25, 0.025], atol=2e-3)
+    np.testing.assert_allclose(p, [0.55, -0.25, 0.03], atol=2e-3)

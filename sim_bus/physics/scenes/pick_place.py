@@ -19,9 +19,13 @@ class PickPlaceScene(Scene):
 
     Graspable: the BH8-280 closed by its firmware (CMD CLOSE to F1-F3: the fingers stall on
     the cube, the pucks go IDLE after TSTOP, the self-locking worm drives keep squeezing --
-    :data:`sim_bus.physics.params.WORM_HOLD_FRICTIONLOSS`) lifts and carries the 5 cm,
-    0.2 kg cube with the palm, pointing down, about 0.175 m above the cube's centre
-    (palm offsets up to 8 mm measured). Contact settings, and why:
+    :data:`sim_bus.physics.params.WORM_HOLD_FRICTIONLOSS`) lifts and carries the 6 cm,
+    0.15 kg cube with the palm, pointing down, about 0.175 m above the cube's centre
+    (palm offsets up to 8 mm measured). Why 6 cm (it was 5): F1 and F2 close 5 cm apart
+    (centre to centre, 2.1 cm wide) and a 5 cm cube, met at its edges, was hooked by the
+    fingertips from below; opening the hand then dragged it 10-15 cm across the table in 2 of
+    4 seeded pick-and-place runs (6 cm: 4 of 4 released within 1.5 cm of B). Contact
+    settings, and why:
 
     * ``option.noslip_iterations = NOSLIP_ITERATIONS`` (this scene only): MuJoCo's soft
       friction lets a pinched cube creep out of the fingers (3-5 mm/s measured with a light
@@ -44,13 +48,13 @@ class PickPlaceScene(Scene):
     """
 
     name = "pick_place"
-    models = ("a rigid free cube (5 cm, 0.2 kg, friction 0.8) on the table at place A, "
+    models = ("a rigid free cube (6 cm, 0.15 kg, friction 0.8) on the table at place A, "
               "graspable by the BH8-280 (noslip contacts); place B is a visual marker site "
               "'place_b' (no geometry) on the table.")
     does_not_model = ("object deformation, rolling friction details, a human moving the "
                       "object; success at B is for the caller to judge (object_pose).")
-    default_options = {"place_a": (0.55, -0.25), "place_b": (0.55, 0.25), "size": 0.05,
-                       "mass": 0.2, "jitter": 0.0}
+    default_options = {"place_a": (0.55, -0.25), "place_b": (0.55, 0.25), "size": 0.06,
+                       "mass": 0.15, "jitter": 0.0}
 
     def build(self, spec: mujoco.MjSpec) -> None:
         add_table(spec)
