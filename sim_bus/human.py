@@ -537,6 +537,17 @@ class VirtualHuman:
         self._Ts = np.eye(4)
         self._Tw = np.eye(4)
         self.elbow_swivel = None if elbow_swivel is None else float(elbow_swivel)
+        # per-step reads/writes go through views of the world's MjData rows (taken once;
+        # the public getters cost µs each): positions, orientations, COMs, applied wrenches
+        d = world.data
+        self._m, self._d = world.model, d
+        self._xp_tool, self._xm_tool = d.xpos[self._tool], d.xmat[self._tool]
+        self._xq_tool, self._xi_tool = d.xquat[self._tool], d.xipos[self._tool]
+        self._xp_sh, self._xp_wr = d.xpos[self._shoulder], d.xpos[self._wrist]
+        self._xp_el, self._xi_el = d.xpos[self._elbow], d.xipos[self._elbow]
+        self._xf_tool, self._xf_el = d.xfrc_applied[self._tool], d.xfrc_applied[self._elbow]
+        self._objvel = mujoco.mj_objectVelocity
+        self._body = mujoco.mjtObj.mjOBJ_BODY
         self._q_ref = _quat(task.orientation)
         self._T = np.eye(4)
         self._Te = np.eye(4)
@@ -607,15 +618,13 @@ class VirtualHuman:
 
     def _swivel_geometry(self) -> tuple[float, float, float, float]:
         """(swivel angle, tangent x, y, z at the elbow) from the last forward pass."""
-        w = self.world
-        S = w.body_pose(self._shoulder, out=self._Ts)
-        W = w.body_pose(self._wrist, out=self._Tw)
-        E = w.body_pose(self._elbow, out=self._Te)
-        sx, sy, sz = S[0, 3], S[1, 3], S[2, 3]
-        ux, uy, uz = W[0, 3] - sx, W[1, 3] - sy, W[2, 3] - sz
+        sx, sy, sz = self._xp_sh.tolist()
+        wx, wy, wz = self._xp_wr.tolist()
+        ex, ey, ez = self._xp_el.tolist()
+        ux, uy, uz = wx - sx, wy - sy, wz - sz
         n = math.sqrt(ux * ux + uy * uy + uz * uz) or 1.0
         ux, uy, uz = ux / n, uy / n, uz / n
-        ex, ey, ez = E[0, 3] - sx, E[1, 3] - sy, E[2, 3] - sz
+        ex, ey, ez = ex - sx, ey - sy, ez - sz
         d = ex * ux + ey * uy + ez * uz
         rx, ry, rz = ex - d * ux, ey - d * uy, ez - d * uz  # elbow off the line
         # reference: world up, projected off the line
@@ -780,7 +789,7 @@ class VirtualHuman:
             self._timer = t
             # hold still where the hand is (a step that pressed on something lets go of it)
             self._fmax_now = self.fmax
-            self._plan(t, self._T[:3, 3].copy(), self._twist_now, from_here=True, first=True)
+            self._plan(t, np.array(self._xp_tool), self._twist_now, from_here=True, first=True)
         else:
             self._begin_move(t)
 
@@ -882,16 +891,17 @@ class VirtualHuman:
         tp[0], tp[1], tp[2] = tp0, tp1, tp2
         tvv[0], tvv[1], tvv[2] = tv0, tv1, tv2
 
-        # ---- the tool: where it is
-        T = world.tool_pose(out=self._T)
-        v = world.body_velocity(self._tool, out=self._v)
-        x0, x1, x2 = T[0, 3], T[1, 3], T[2, 3]
-        self._speed = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+        # ---- the tool: where it is (views of the last forward pass)
+        x0, x1, x2 = self._xp_tool.tolist()
+        v6 = self._v
+        self._objvel(self._m, self._d, self._body, self._tool, v6, 0)  # (angular, linear)
+        w0, w1, w2, v0, v1, v2 = v6.tolist()
+        self._speed = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
 
         # ---- the spring-damper wrench
-        fx = self.k * (tp0 - x0) + self.d * (tv0 - v[0])
-        fy = self.k * (tp1 - x1) + self.d * (tv1 - v[1])
-        fz = self.k * (tp2 - x2) + self.d * (tv2 - v[2])
+        fx = self.k * (tp0 - x0) + self.d * (tv0 - v0)
+        fy = self.k * (tp1 - x1) + self.d * (tv1 - v1)
+        fz = self.k * (tp2 - x2) + self.d * (tv2 - v2)
         fn = math.sqrt(fx * fx + fy * fy + fz * fz)
         fmax = self._fmax_now
         if fn > fmax:
@@ -900,41 +910,49 @@ class VirtualHuman:
         qt = self._qt
         qt[:] = seg.q0
         mujoco.mju_quatIntegrate(qt, seg.w_local, sig)
-        cur = self._quat
-        cur[:] = world.data.xquat[self._tool]
         er = self._err
-        mujoco.mju_subQuat(er, qt, cur)  # in the tool frame
-        e0 = T[0, 0] * er[0] + T[0, 1] * er[1] + T[0, 2] * er[2]
-        e1 = T[1, 0] * er[0] + T[1, 1] * er[1] + T[1, 2] * er[2]
-        e2 = T[2, 0] * er[0] + T[2, 1] * er[1] + T[2, 2] * er[2]
+        mujoco.mju_subQuat(er, qt, self._xq_tool)  # in the tool frame
+        r0, r1, r2 = er.tolist()
+        m00, m01, m02, m10, m11, m12, m20, m21, m22 = self._xm_tool.tolist()
+        e0 = m00 * r0 + m01 * r1 + m02 * r2
+        e1 = m10 * r0 + m11 * r1 + m12 * r2
+        e2 = m20 * r0 + m21 * r1 + m22 * r2
         ww = seg.w_world
         self._ang_err = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
-        tx = self.kr * e0 + self.dr * (ww[0] * sdot - v[3])
-        ty = self.kr * e1 + self.dr * (ww[1] * sdot - v[4])
-        tz = self.kr * e2 + self.dr * (ww[2] * sdot - v[5])
+        tx = self.kr * e0 + self.dr * (ww[0] * sdot - w0)
+        ty = self.kr * e1 + self.dr * (ww[1] * sdot - w1)
+        tz = self.kr * e2 + self.dr * (ww[2] * sdot - w2)
         tn = math.sqrt(tx * tx + ty * ty + tz * tz)
         if tn > self.tmax:
             sc = self.tmax / tn
             tx, ty, tz = tx * sc, ty * sc, tz * sc
+        # the force acts at the tool point: shift its moment to the body's COM (xfrc_applied)
+        cx, cy, cz = self._xi_tool.tolist()
+        rx, ry, rz = x0 - cx, x1 - cy, x2 - cz
+        self._xf_tool[:] = (fx, fy, fz, tx + ry * fz - rz * fy, ty + rz * fx - rx * fz,
+                            tz + rx * fy - ry * fx)
         wr = self._w
         wr[0], wr[1], wr[2], wr[3], wr[4], wr[5] = fx, fy, fz, tx, ty, tz
-        world.apply_external_wrench(self._tool, wr, point=T[:3, 3])
         if self.ke > 0.0:
             phi, ux, uy, uz = self._swivel_geometry()
-            ve = world.body_velocity(self._elbow, out=self._ve)
+            ve = self._ve
+            self._objvel(self._m, self._d, self._body, self._elbow, ve, 0)
             dphi = self.elbow_swivel - phi
             if dphi > math.pi:
                 dphi -= 2 * math.pi
             elif dphi < -math.pi:
                 dphi += 2 * math.pi
-            f = self.ke * dphi - self.de * (ve[0] * ux + ve[1] * uy + ve[2] * uz)
+            _, _, _, a0, a1, a2 = ve.tolist()
+            f = self.ke * dphi - self.de * (a0 * ux + a1 * uy + a2 * uz)
             if f > self.femax:
                 f = self.femax
             elif f < -self.femax:
                 f = -self.femax
-            we = self._we
-            we[0], we[1], we[2] = f * ux, f * uy, f * uz
-            world.apply_external_wrench(self._elbow, we, point=self._Te[:3, 3])
+            ex, ey, ez = f * ux, f * uy, f * uz
+            px, py, pz = self._xp_el.tolist()
+            cx, cy, cz = self._xi_el.tolist()
+            rx, ry, rz = px - cx, py - cy, pz - cz
+            self._xf_el[:] = (ex, ey, ez, ry * ez - rz * ey, rz * ex - rx * ez, rx * ey - ry * ex)
 
         # ---- the script
         if phase == "move":
