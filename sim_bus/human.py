@@ -36,9 +36,9 @@ Threading and cost: the hook runs in the thread that steps the world — in lock
 in-process ``sim:`` channel that is the driver's control thread, inside a GET P — so
 ``press`` is called there too and must not wait for the control loop (queue the command and
 reply at once), or construct with ``deferred_press=True`` and call :meth:`pump` from the
-control loop (e.g. its ``on_tick``). Per step the human costs a few tens of µs of scalar
-Python on preallocated buffers (``tools/bench/bench_human.py``); it allocates only at phase
-changes (a press, a new segment).
+control loop (e.g. its ``on_tick``). Per step the human costs ≈ 13 µs (scalar Python on
+views of the world's MjData rows and preallocated buffers; ``tools/bench/human.py``); it
+allocates only at phase changes (a press, a new segment).
 
 Randomness: one ``numpy.random.Generator(seed)``; per demonstration each step's goal is
 perturbed by ``N(0, σ² I)`` (σ = the step's ``noise`` or the task's ``goal_noise``) and
@@ -50,7 +50,7 @@ step began to its goal. Deterministic in lockstep for a seed.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 

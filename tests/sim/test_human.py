@@ -3,9 +3,21 @@ teaches by pushing the gravity-compensated arm through the real driver."""
 
 from __future__ import annotations
 
+import ast
+import itertools
+import pathlib
+
 import numpy as np
 import pytest
 
+from sim_bus.human import (
+    PALM_DOWN,
+    HumanStep,
+    HumanTask,
+    VirtualHuman,
+    pick_place_task,
+    tool_ik,
+)
 from sim_bus.physics import World
 from wamctl.errors import ConfigurationError
 
@@ -80,19 +92,6 @@ def test_ground_truth_accessors():
 
 
 # --------------------------------------------------------------------------- the human
-
-import ast  # noqa: E402
-import pathlib  # noqa: E402
-import itertools  # noqa: E402
-
-from sim_bus.human import (  # noqa: E402
-    PALM_DOWN,
-    HumanStep,
-    HumanTask,
-    VirtualHuman,
-    pick_place_task,
-    tool_ik,
-)
 
 _channels = itertools.count()
 
@@ -350,3 +349,62 @@ def test_task_validation():
     w = World("empty")
     with pytest.raises(ConfigurationError):
         tool_ik(w, (3.0, 0.0, 0.0))  # out of reach
+
+
+def _float_world():
+    from wamctl.models import config as C
+
+    w = World("empty", seed=0)
+    m2jp_t = np.linalg.inv(C.J2MP_WAM7W).T
+    arm = [w.model.joint(n).dofadr[0] for n in C.ARM_JOINT_NAMES]
+
+    def step(n=2):
+        w.set_arm_motor_torques(m2jp_t @ w.data.qfrc_bias[arm])
+        w.step(n)
+
+    return w, step
+
+
+def one_step_task(demonstrations=1):
+    return HumanTask([HumanStep("go", (0.45, 0.05, 0.40))], start=(0.42, 0.0, 0.45),
+                     demonstrations=demonstrations, goal_noise=0.0)
+
+
+def test_refused_start_is_pressed_again_and_logged():
+    w, step = _float_world()
+    task = one_step_task()
+    w.set_arm_joint_positions(tool_ik(w, task.start, task.orientation))
+    replies = iter([{"ok": False, "error": "not in teach mode"}] * 2)
+
+    def press(cmd):
+        if cmd["cmd"] == "start":
+            return next(replies, {"ok": True})
+        return {"ok": True}
+
+    h = VirtualHuman(w, task, press=press, seed=0).attach()
+    while not h.done and w.time < 20:
+        step()
+    starts = [(t, r) for t, c, r in h.presses if c["cmd"] == "start"]
+    assert [r["ok"] for _, r in starts] == [False, False, True]
+    assert starts[1][0] - starts[0][0] == pytest.approx(0.5, abs=0.003)
+    assert [c["cmd"] for _, c, _ in h.refusals] == ["start", "start"]
+    assert h.log[0]["t_start"] == starts[2][0]
+    h.detach()
+    assert not w.step_hooks and np.all(w.data.xfrc_applied == 0)
+
+
+def test_deferred_presses_wait_for_pump():
+    w, step = _float_world()
+    task = one_step_task()
+    w.set_arm_joint_positions(tool_ik(w, task.start, task.orientation))
+    got = []
+    h = VirtualHuman(w, task, press=lambda c: got.append(c) or {"ok": True}, seed=0,
+                     deferred_press=True).attach()
+    while not h.done and w.time < 20:
+        step()
+        if w.time > 1.0 and not got and h.pump() == 0:
+            pass
+    assert h.done
+    assert [c["cmd"] for c in got] == ["start", "mark"]  # pumped once, after 1 s
+    assert h.pump() == 1 and got[-1] == {"cmd": "stop"}
+    assert [c for _, c, _ in h.presses] == got
