@@ -119,6 +119,7 @@ class HumanStep:
         Tool orientation at the goal: the task's reference orientation turned by this angle
         about the tool axis [rad].
     hand : {"close", "open", "spread"} or None
+        Hand key pressed after the mark (``hand_delay`` seconds later).
         Hand key pressed right after the mark.
     wait : {"closed", "open"} or callable or None
         Hold still after the presses until this holds (ground truth): ``"closed"`` = the
@@ -147,6 +148,7 @@ class HumanStep:
     wait: str | Callable[[Any], bool] | None = None
     noise: float | None = None
     early: bool = True
+    hand_delay: float = 0.0
     switch_range: tuple[float, float] | None = None
     max_force: float | None = None
 
@@ -579,6 +581,7 @@ class VirtualHuman:
         self._tp = [0.0, 0.0, 0.0]  # target position / velocity (last evaluation)
         self._tv = [0.0, 0.0, 0.0]
         self._timer = math.nan  # phase-specific time mark
+        self._hand_due = math.nan  # a hand key to press later in this step (hand_delay)
         self._since = math.nan  # "condition holds since"
         self._x0 = np.zeros(3)
         self._e0 = 1.0
@@ -774,8 +777,12 @@ class VirtualHuman:
         self._k = k
         self.step_name = s.name
         self._press(t, {"cmd": "mark", "mp": s.name})
+        self._hand_due = math.nan
         if s.hand is not None:
-            self._press(t, {"cmd": "hand", "action": s.hand})
+            if s.hand_delay > 0:
+                self._hand_due = t + float(s.hand_delay)
+            else:
+                self._press(t, {"cmd": "hand", "action": s.hand})
         last = k + 1 == len(task.steps)
         if s.early and not last:
             lo, hi = s.switch_range or task.switch_range
@@ -971,6 +978,12 @@ class VirtualHuman:
                 self._since = math.nan
         elif phase == "starting":
             self._start_pressed(t)
+        elif phase == "wait" and self._hand_due == self._hand_due:
+            # the delayed hand key of this step: pressed, then the wait begins
+            if t >= self._hand_due:
+                self._hand_due = math.nan
+                self._press(t, {"cmd": "hand", "action": self.task.steps[self._k].hand})
+                self._timer = t
         elif phase == "wait":
             s = self.task.steps[self._k]
             if self._wait_ok(t, s.wait) or t - self._timer > self.task.step_timeout:

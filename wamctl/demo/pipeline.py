@@ -53,6 +53,8 @@ from wamctl.teach.mode import TeachMode
 __all__ = ["DemoOptions", "library_path", "run_demo"]
 
 LIBRARY = "pick_place.toml"
+#: Seconds between the human's MP key and hand key (two key presses, one after the other).
+HAND_DELAY = 0.4
 
 
 def library_path(name: str = LIBRARY) -> Path:
@@ -123,10 +125,12 @@ def demo_task(scene: Any, library: MPLibraryFile, n_demos: int) -> Any:
     steps = (
         by["reach_A"],
         by["descend_A"],
-        human.HumanStep("grasp", hold_a, hand="close", wait="closed", early=False, noise=0.0),
+        human.HumanStep("grasp", hold_a, hand="close", wait="closed", early=False, noise=0.0,
+                        hand_delay=HAND_DELAY),
         human.HumanStep("carry_B", by["carry_B"].goal),
         by["place_B"],
-        human.HumanStep("release", hold_b, hand="open", wait="open", early=False, noise=0.0),
+        human.HumanStep("release", hold_b, hand="open", wait="open", early=False, noise=0.0,
+                        hand_delay=HAND_DELAY),
         human.HumanStep("retreat", by["retreat"].goal),
     )
     names = [s.name for s in steps]

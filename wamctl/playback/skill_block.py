@@ -8,7 +8,8 @@ Each tick (buffers preallocated; no scikit-learn call)::
     τ     = controllers[mp].update(state) # MPController on the spaces the MP owns
 
 Observation channels it fills (widths as in :mod:`wamctl.mp_library`): ``tool_position``,
-``tool_orientation`` (quaternion x y z w, kept in one hemisphere from tick to tick),
+``tool_orientation`` (quaternion x y z w, with the sign nearer the skill's orientation
+goals),
 ``joint_angles`` from ``state.q``; ``hand`` (4 finger angles) and ``strain`` (3) from
 :attr:`hand_q` / :attr:`strain`, which the play mode refreshes from the hand every few ticks;
 ``object:<name>`` (7) from ``tracker()`` (a channel fed from outside the loop, e.g. the
@@ -140,7 +141,9 @@ class SkillBlock:
         self.obs = np.zeros(o)
         self.tool_position = np.zeros(3)
         self.tool_quaternion = np.array([0.0, 0.0, 0.0, 1.0])
-        self._qprev = np.array([0.0, 0.0, 0.0, 1.0])
+        # observed quaternions take the sign nearer the skill's orientation goals, the
+        # hemisphere the demonstrations were aligned to (playback.train.align_orientations)
+        self._qref = np.array([0.0, 0.0, 0.0, 1.0])
         self.hand_q = np.zeros(4)
         self.strain = np.zeros(3)
         self.tracker = tracker
@@ -164,6 +167,10 @@ class SkillBlock:
                 orientation=None if q is None else matrix_from_quaternion(q),
                 force=None if spec is None else spec.force,
                 torque=None if spec is None else spec.torque, **opts)
+        for parts in self.goals.values():
+            if "tool_orientation" in parts:
+                self._qref[:] = parts["tool_orientation"]
+                break
         self.runner = skill.runner(start_node)
         self.on_switch = on_switch
         self.max_switches = int(max_switches)
@@ -198,9 +205,8 @@ class SkillBlock:
         x = self.tool_position
         x[:] = T[:3, 3]
         quat = quaternion_from_matrix(T[:3, :3], out=self.tool_quaternion)
-        if float(np.dot(quat, self._qprev)) < 0.0:
+        if float(np.dot(quat, self._qref)) < 0.0:
             np.negative(quat, out=quat)
-        self._qprev[:] = quat
         if self.tracker is not None and state.tick % self.tracker_every == 0:
             for k, v in (self.tracker() or {}).items():
                 self.objects[k] = np.asarray(v, dtype=float)

@@ -26,7 +26,7 @@ import numpy as np
 from wamctl.errors import ConfigurationError
 from wamctl.mp_library import MPLibraryFile
 
-__all__ = ["load_trained_skill", "save_trained_skill", "train_skill"]
+__all__ = ["align_orientations", "load_trained_skill", "save_trained_skill", "train_skill"]
 
 GRAPHS = ("global", "local", "full")
 #: Smallest standard deviation of a task dimension in an MP's goal-distance Σ, per space: what
@@ -42,6 +42,36 @@ def _demos(paths: Sequence[str | PathLike[str]], every: int) -> list[Any]:
     if not paths:
         raise ConfigurationError("no demonstrations given")
     return [load_demonstration(p, every=every, name=Path(p).stem) for p in paths]
+
+
+def align_orientations(demos: Sequence[Any], channel: str = "tool_orientation") -> list[Any]:
+    """The demonstrations with every quaternion series in one hemisphere.
+
+    ``q`` and ``-q`` are the same orientation. Each recording is continuous (its first sample
+    chooses the sign), but two recordings that start near a 180° rotation (w ≈ 0, e.g. the
+    tool palm down) can start on opposite sides, and then the goal learned per component is
+    the mean of two opposite quaternions. The reference is the first sample of the first
+    demonstration; a demonstration whose first sample points away from it is returned negated
+    whole (a new ``Demonstration``; the others are returned as they are). The playback
+    observes in the same hemisphere (:class:`~wamctl.playback.SkillBlock` chooses the sign
+    nearer the skill's goals).
+    """
+    from learning import Demonstration
+
+    ref = None
+    out = []
+    for d in demos:
+        q = d.channels.get(channel)
+        if q is None or len(q) == 0:
+            out.append(d)
+            continue
+        if ref is None:
+            ref = np.array(q[0], dtype=float)
+        if float(np.dot(q[0], ref)) < 0.0:
+            chans = {**d.channels, channel: -np.asarray(q)}
+            d = Demonstration.from_arrays(d.time, d.labels, name=d.name, **chans)
+        out.append(d)
+    return out
 
 
 def _check_channels(demos: list[Any], library: MPLibraryFile) -> None:
@@ -95,6 +125,7 @@ def train_skill(demos: Sequence[Any], library: MPLibraryFile, *, graph: str = "g
     if not demos:
         raise ConfigurationError("no demonstrations given")
     _check_channels(demos, library)
+    demos = align_orientations(demos)
     lib = library.learning_library()
 
     def fit(ds: list[Any]) -> Any:
