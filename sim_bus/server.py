@@ -33,10 +33,27 @@ Timing rules (documented for the drivers, see ``sim_bus/README.md``)
     * Wake: after SET STAT := 2 a puck drops off the bus for :attr:`SimServer.wake_delay`
       (default 30 ms of *wall-clock* time, in both modes), then answers READY.
     * Safety velocity, heartbeat, escalation and the auto-activate count use *simulated* time.
+
+The arm at rest
+    From power-up until an arm puck first drives its motor (Shift+Activate → TORQUE, or a
+    puck-side position mode), the arm *rests* in its home pose, as the arm a person zeroes
+    does (spec §4.4 step 6: "the arm must be resting in it"): every arm motor gets
+    :data:`REST_DAMPING` instead of the resistive braking, so the unpowered wrist does not sink
+    in the wall-clock seconds before the first session (in real time it sank 0.5 rad in 9 s,
+    and the driver then zeroed a pose that was not home: its gravity model was wrong by that
+    much, and the wrist turned in gravity compensation). After the first drive the idle arm
+    brakes resistively as before. ``pendant reset`` after an E-stop puts the arm back in the
+    home pose to rest again (the person who re-zeroes it does).
+
+Control interface
+    :class:`RemoteBridge` also answers one JSON request per HTTP POST on ``/sim`` of its port
+    (127.0.0.1 only): ``{"cmd": "status"}``, ``{"cmd": "pendant", "button": "activate"}``; see
+    :mod:`sim_bus.control`.
 """
 
 from __future__ import annotations
 
+import errno
 import logging
 import math
 import threading
@@ -55,17 +72,20 @@ from sim_bus.firmware.hand import HandPuck
 from sim_bus.firmware.motor import ArmPuck, Plant
 from sim_bus.firmware.safety import Pendant, SafetyPuck
 from wamctl.bus import open_bus
-from wamctl.errors import ProtocolError
+from wamctl.errors import BusError, ProtocolError
 from wamctl.puck import codec
 from wamctl.puck.ids import ARM_IDS, HAND_IDS, SAFETY_ID, Group
 from wamctl.puck.properties import MotorMode, SafetyMode, Status
 
-__all__ = ["DEFAULT_WAKE_DELAY", "RemoteBridge", "SimServer", "check_period"]
+__all__ = ["DEFAULT_WAKE_DELAY", "REST_DAMPING", "RemoteBridge", "SimServer", "check_period"]
 
 log = logging.getLogger(__name__)
 
 #: Wall-clock time a puck stays off the bus after SET STAT := 2 [s].
 DEFAULT_WAKE_DELAY = 0.030
+#: Motor-side damping that keeps the resting arm in its pose before it is first driven
+#: [N·m·s/rad] (implicit tendon damping: stable at any value; < 3e-6 rad in 10 s at J1-J7).
+REST_DAMPING = 1e5
 _PROP_P = codec.PROP_P
 _TORQUE_HEADER = codec.TORQUE_HEADER
 _LIBBARRETT_HAND_HEADER = 0xFB  # spec §6.7
@@ -116,9 +136,11 @@ class SimServer:
         Emulate the BH8-280 (pucks 11-14).
     ft : bool
         Emulate the wrist F/T sensor (puck 8).
-    auto_activate : bool
-        Press Shift+Activate automatically once the driver has zeroed the arm and runs its
-        loop (rule in :mod:`sim_bus.firmware.safety`).
+    auto_activate : bool or str
+        The pendant policy: ``"per-session"`` (``True``, the default) presses Shift+Activate
+        for every driver session once it is zeroed (or finds ZERO = 1) and runs its loop;
+        ``"per-zeroing"`` once per zeroing; ``"off"`` (``False``) never (rules in
+        :mod:`sim_bus.firmware.safety`).
     faults : FaultInjector, optional
         Default: a fresh, inactive injector seeded from ``seed``.
     wake_delay : float
@@ -157,7 +179,7 @@ class SimServer:
         seed: int = 0,
         hand: bool = True,
         ft: bool = False,
-        auto_activate: bool = True,
+        auto_activate: bool | str = True,
         faults: FaultInjector | None = None,
         wake_delay: float = DEFAULT_WAKE_DELAY,
         world: Any = None,
@@ -186,6 +208,9 @@ class SimServer:
         self._started = False
         self._delayed: DelayedSender | None = None
         self._direct = False
+        self._rest = True  # the arm rests in its pose until first driven (module docstring)
+        self._wall0: float | None = None
+        self._sim0 = 0.0
 
         if world is None:
             from sim_bus.physics import World
@@ -290,6 +315,7 @@ class SimServer:
                 threading.Thread(target=self._physics_loop, name="sim-physics", daemon=True)
             )
         self._started = True
+        self._wall0, self._sim0 = time.monotonic(), self.sim_time
         for t in self._threads:
             t.start()
         return self
@@ -397,7 +423,7 @@ class SimServer:
     def _build_control(self) -> None:
         self._controlled = tuple(p for p in self.pucks.values() if p.needs_control)
         if hasattr(self.world, "set_arm_motor_braking"):
-            self.world.set_arm_motor_braking([p.brake_damping for p in self.arm_pucks])
+            self.world.set_arm_motor_braking(self._arm_braking())
         self._control_dirty = False
 
     def _push_torques(self) -> None:
@@ -661,6 +687,131 @@ class SimServer:
         if p is not None and hasattr(p, "unstick"):
             p.unstick()
 
+    # ------------------------------------------------------------------ the resting arm
+
+    @property
+    def resting(self) -> bool:
+        """The arm still rests in its pose (no arm puck has driven its motor since power-up)."""
+        return self._rest
+
+    def _arm_braking(self) -> list[float]:
+        """Motor-side damping per arm motor now: rest, resistive braking, or none (lock held)."""
+        brakes = [p.brake_damping for p in self.arm_pucks]
+        if self._rest:
+            if all(p.braking for p in self.arm_pucks):
+                return [REST_DAMPING] * len(brakes)
+            self._rest = False
+            self.log_event("arm_released", "an arm puck drives its motor: the arm left its rest")
+        return brakes
+
+    def rest_at_home(self) -> None:
+        """Put the arm back in the home pose, at rest until it is next driven (a person does)."""
+        from wamctl.models import config as C
+
+        with self.lock:
+            if hasattr(self.world, "set_arm_joint_positions"):
+                self.world.set_arm_joint_positions(C.HOME_WAM7W)
+            self._rest = True
+            self._control_dirty = True
+            self._refresh_state()
+            self.log_event("arm_rest", "arm placed in the home pose")
+
+    # ------------------------------------------------------------------ pendant and status
+
+    def press_pendant(self, verb: str) -> dict[str, Any]:
+        """Press the pendant as a person: ``activate``, ``idle``, ``estop`` or ``reset``.
+
+        ``reset`` from E-stop also puts the arm back in its home pose (:meth:`rest_at_home`),
+        ready to be woken and zeroed again.
+
+        Returns
+        -------
+        dict
+            ``{"button", "mode_before", "mode"}`` (safety MODE names).
+
+        Raises
+        ------
+        ValueError
+            For an unknown verb.
+        """
+        from sim_bus.firmware.safety import PENDANT_VERBS
+
+        button = PENDANT_VERBS.get(verb, verb)
+        with self.lock:
+            before = SafetyMode(self.safety.values["MODE"])
+            self.pendant.press(button)
+            if button == "reset" and before == SafetyMode.ESTOP:
+                self.rest_at_home()
+            return {
+                "button": button,
+                "mode_before": before.name,
+                "mode": SafetyMode(self.safety.values["MODE"]).name,
+            }
+
+    def status(self) -> dict[str, Any]:
+        """Everything ``wamctl sim status`` shows, JSON-friendly.
+
+        Returns
+        -------
+        dict
+            ``clock`` (kind, physics_dt, control_period, measured simulated seconds per wall
+            second), ``scene``, ``seed``, ``sim_time``, ``safety`` (mode, statuses, latched
+            faults, pendant), ``pucks`` (id → stat, mode), ``faults`` (the injector's active
+            faults), ``arm_resting``, ``counters`` (frames in/out, bad frames, ...),
+            ``error``, ``events`` (the last 20).
+        """
+        with self.lock:
+            wall = None if self._wall0 is None else time.monotonic() - self._wall0
+            rate = (self.sim_time - self._sim0) / wall if wall else None
+            f = self.faults
+            faults: dict[str, Any] = {}
+            for name in ("drop_rate", "latency", "jitter", "garbage_rate"):
+                v = getattr(f, name, 0.0)
+                if v:
+                    faults[name] = v
+            for name in ("silent", "stuck"):
+                ids = sorted(getattr(f, name, ()) or ())
+                if ids:
+                    faults[name] = ids
+            pucks = {}
+            for pid, p in self.pucks.items():
+                entry: dict[str, Any] = {
+                    "stat": Status(p.values["STAT"]).name if p.powered else "OFF",
+                }
+                if pid != SAFETY_ID:
+                    mode = p.values.get("MODE", 0)
+                    try:
+                        entry["mode"] = MotorMode(mode).name
+                    except ValueError:
+                        entry["mode"] = int(mode)
+                pucks[str(pid)] = entry
+            counters = {
+                k: int(self.stats.get(k, 0))
+                for k in ("frames_in", "frames_out", "bad_frames", "ticks")
+            }
+            counters.update({k: int(v) for k, v in self.stats.items() if k not in counters})
+            return {
+                "clock": {
+                    "kind": "lockstep" if self.lockstep else "realtime",
+                    "physics_dt": self.physics_dt,
+                    "control_period": self.control_period,
+                    "sim_seconds_per_wall_second": rate,
+                    "wall_seconds": wall,
+                },
+                "scene": self.scene,
+                "seed": self.seed,
+                "hand": self.has_hand,
+                "ft": self.has_ft,
+                "sim_time": self.sim_time,
+                "safety": self.safety.state(),
+                "arm_resting": self._rest,
+                "pucks": pucks,
+                "faults": faults,
+                "counters": counters,
+                "error": None if self.error is None else f"{type(self.error).__name__}: {self.error}",
+                "events": [list(e) for e in self.events[-20:]],
+            }
+
     # ------------------------------------------------------------------ conveniences for tests
 
     def arm_ready(self) -> bool:
@@ -692,10 +843,23 @@ class RemoteBridge:
         TCP port, 0 for a free one (see :attr:`port`).
     host : str
         Must be a loopback address.
+    sim : SimServer, optional
+        Also answer the control interface (``POST /sim``, :mod:`sim_bus.control`) for it.
+
+    Raises
+    ------
+    BusError
+        If the port is busy (or cannot be bound), in one line.
     """
 
     def __init__(
-        self, channel: str, port: int = 0, host: str = "127.0.0.1", *, interface: str = "virtual"
+        self,
+        channel: str,
+        port: int = 0,
+        host: str = "127.0.0.1",
+        *,
+        interface: str = "virtual",
+        sim: SimServer | None = None,
     ):
         if interface not in ("virtual", "wamsim"):
             raise ValueError(
@@ -705,7 +869,16 @@ class RemoteBridge:
             raise ValueError(f"the remote bridge only binds loopback addresses, got {host!r}")
         from can_remote import RemoteServer
 
-        self._server = RemoteServer(host, port, interface=interface, channel=channel)
+        try:
+            self._server = RemoteServer(host, port, interface=interface, channel=channel)
+        except OSError as exc:
+            why = "port busy" if exc.errno == errno.EADDRINUSE else (exc.strerror or str(exc))
+            raise BusError(f"cannot serve on {host}:{port}: {why}") from None
+        if sim is not None:
+            from sim_bus.control import ControlRequestHandler
+
+            self._server.RequestHandlerClass = ControlRequestHandler
+            self._server.sim = sim
         self.host = host
         self.port = int(self._server.server_address[1])
         self._thread = threading.Thread(

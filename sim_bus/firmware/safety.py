@@ -38,11 +38,27 @@ The emulated safety board (spec §4.5-4.6, §8 item 8):
   Idle/Activate lights, and the button being pressed (shown for 0.2 s of wall time after
   :meth:`Pendant.press`, else NONE).
 
-**Auto-activate** (``SimServer(auto_activate=True)``): models the user pressing Shift+Activate
-once the driver is ready. The rule: while MODE is IDLE and ZERO = 1, once the board has heard
-:data:`AUTO_ACTIVATE_CYCLES` (5) complete position cycles (all seven arm replies) *after ZERO
-was written to 1*, the pendant presses Shift+Activate. It fires once per zeroing (ZERO 0 → 1),
-so a fault is not silently undone; press the pendant from a test to re-activate.
+**Auto-activate** (``SimServer(auto_activate=...)``) models the person at the pendant. Three
+policies (:data:`AUTO_ACTIVATE_POLICIES`):
+
+* ``"per-session"`` (the default; ``True`` means this): the person presses Shift+Activate for
+  every new driver session. A session announces itself by zeroing (ZERO := 1) or by reading
+  ZERO and finding 1 (what ``connect`` does, spec §4.4 step 6); once the board has then heard
+  :data:`AUTO_ACTIVATE_CYCLES` (5) complete position cycles (all seven arm replies) with
+  MODE IDLE and ZERO = 1, Shift+Activate is pressed. A session that ends with the arm IDLE
+  (the driver's clean stop, MODE := IDLE to every arm puck) is seen as the person sees it:
+  in real time the position replies stop while every arm puck is IDLE, which is then the end
+  of the session, not a heartbeat fault (the board goes IDLE, nothing latched); in lockstep no
+  time passes between sessions, so a new session that finds the board ACTIVE with every arm
+  puck IDLE first presses Shift+Idle. After a fault or an E-stop the person does *not* press
+  on their own: :attr:`SafetyPuck.auto_hold` is set until somebody presses a pendant button
+  (:meth:`SafetyPuck.press`, ``wamctl sim pendant ...``).
+* ``"per-zeroing"``: the old rule, once per zeroing (ZERO 0 → 1) only.
+* ``"off"`` (``False``): never; press the pendant yourself.
+
+Simulator signature: ``X6`` and ``X7`` read back :data:`wamctl.puck.sim_clock.SIGNATURE` and
+the clock code (real time / lockstep), so a driver learns through the protocol which clock
+the simulator runs.
 """
 
 from __future__ import annotations
@@ -53,6 +69,7 @@ from typing import TYPE_CHECKING
 
 from sim_bus.firmware.base import PuckFirmware
 from wamctl.models import config as C
+from wamctl.puck import sim_clock
 from wamctl.puck.ids import Group
 from wamctl.puck.properties import MotorMode, Role, SafetyMode, Status
 
@@ -61,6 +78,8 @@ if TYPE_CHECKING:  # pragma: no cover
 
 __all__ = [
     "AUTO_ACTIVATE_CYCLES",
+    "AUTO_ACTIVATE_POLICIES",
+    "PENDANT_VERBS",
     "HEARTBEAT_TIMEOUT",
     "SAFETY_VERSION",
     "Pendant",
@@ -80,7 +99,36 @@ BUTTON_SHOW_S = 0.2
 SAFE, WARNING, FAULT = 0, 1, 2
 _DISPLAY = {"0": 0x3F, "E": 0x79, "H": 0x76, "L": 0x38}
 _BUTTON_BITS = {"estop": 0b00, "shift_activate": 0b01, "shift_idle": 0b10, None: 0b11}
-BUTTONS = ("shift_idle", "shift_activate", "estop")
+BUTTONS = ("shift_idle", "shift_activate", "estop", "reset")
+#: What ``wamctl sim pendant VERB`` presses: verb -> button.
+PENDANT_VERBS = {
+    "activate": "shift_activate",
+    "idle": "shift_idle",
+    "estop": "estop",
+    "reset": "reset",
+}
+AUTO_ACTIVATE_POLICIES = ("per-session", "per-zeroing", "off")
+_DISPLAY_CHAR = {v: k for k, v in _DISPLAY.items()}
+_STATUS_NAMES = ("safe", "warning", "fault")
+
+
+def auto_activate_policy(value: bool | str) -> str:
+    """Normalise an auto-activate setting: ``True`` → per-session, ``False`` → off.
+
+    Raises
+    ------
+    ValueError
+        For a string that is not one of :data:`AUTO_ACTIVATE_POLICIES`.
+    """
+    if value is True:
+        return "per-session"
+    if value is False or value is None:
+        return "off"
+    if value not in AUTO_ACTIVATE_POLICIES:
+        raise ValueError(
+            f"unknown auto-activate policy {value!r}; use one of {AUTO_ACTIVATE_POLICIES}"
+        )
+    return str(value)
 
 _M2JP4 = [[float(C.M2JP_WAM7W[i][j]) for j in range(4)] for i in range(4)]
 _DH4 = [tuple(float(x) for x in C.DH_WAM7W[i]) for i in range(4)]
@@ -163,10 +211,19 @@ class SafetyPuck(PuckFirmware):
         Largest |packed torque| heard since the last pendant press (puck units).
     events : list of tuple
         ``(sim_time, kind, detail)`` for faults, E-stops and pendant presses.
+    auto_policy : str
+        One of :data:`AUTO_ACTIVATE_POLICIES`.
+    auto_hold : bool
+        A fault or an E-stop happened: no automatic press until somebody presses a button.
+    last_press : tuple or None
+        ``(sim_time, button, by)`` of the last press, ``by`` = ``"person"`` or ``"auto"``.
     """
 
-    def __init__(self, *, server: SimServer | None = None, auto_activate: bool = False):
-        self.auto_activate = auto_activate
+    def __init__(self, *, server: SimServer | None = None, auto_activate: bool | str = False):
+        self.auto_policy = auto_activate_policy(auto_activate)
+        self.auto_hold = False
+        self.last_press: tuple[float, str, str] | None = None
+        self.sessions = 0
         self.events: list[tuple[float, str, str]] = []
         self._reset_monitor()
         super().__init__(
@@ -182,8 +239,15 @@ class SafetyPuck(PuckFirmware):
             ZERO=self._write_zero,
             IFAULT=self._write_ifault,
             PEN=self._write_readonly,
+            **{sim_clock.SIGNATURE_PROP: self._write_readonly},
+            **{sim_clock.CLOCK_PROP: self._write_readonly},
         )
-        self.read_callbacks.update(PEN=self.pen)
+        self.read_callbacks.update(
+            PEN=self.pen,
+            ZERO=self._read_zero,
+            **{sim_clock.SIGNATURE_PROP: lambda: sim_clock.SIGNATURE},
+            **{sim_clock.CLOCK_PROP: self._clock_code},
+        )
         self.overheard = 0
 
     def _reset_monitor(self) -> None:
@@ -224,6 +288,19 @@ class SafetyPuck(PuckFirmware):
     def mode(self) -> int:
         return self.values["MODE"]
 
+    @property
+    def auto_activate(self) -> bool:
+        """Whether any automatic press happens (policy not ``"off"``)."""
+        return self.auto_policy != "off"
+
+    def _clock_code(self) -> int:
+        lockstep = bool(getattr(self.server, "lockstep", False))
+        return sim_clock.CLOCK_LOCKSTEP if lockstep else sim_clock.CLOCK_REALTIME
+
+    def _arm_idle(self) -> bool:
+        """No arm puck drives its motor (all IDLE, or not awake / unpowered)."""
+        return all(not p.ready or p.values.get("MODE", 0) == MotorMode.IDLE for p in self._arm())
+
     def _arm(self):
         return self.server.arm_pucks if self.server is not None else ()
 
@@ -250,6 +327,7 @@ class SafetyPuck(PuckFirmware):
         self.values["MODE"] = SafetyMode.ESTOP
         self.values["ZERO"] = 0
         self._auto_armed = False
+        self.auto_hold = True
         self._hb_armed = False
         self._vfault_t = None
         for p in self._arm():
@@ -268,16 +346,43 @@ class SafetyPuck(PuckFirmware):
         elif code == "heartbeat":
             self.status_hb = FAULT
         self._log("fault", f"{code}: {detail}")
+        self.auto_hold = True
+        self._auto_armed = False
         self._go_idle()
 
-    def press(self, button: str) -> None:
-        """The user presses a pendant button: ``shift_idle``, ``shift_activate`` or ``estop``."""
+    def press(self, button: str, *, by: str = "person") -> None:
+        """A pendant button is pressed: ``shift_idle``, ``shift_activate``, ``estop`` or ``reset``.
+
+        ``reset`` is what a person does to recover: release the E-stop (if engaged), clear the
+        latched faults and Shift+Idle (from E-stop the arm pucks power up in STAT RESET, to be
+        woken and zeroed again). A press by a person (``by="person"``) lifts
+        :attr:`auto_hold`; the automatic presses pass ``by="auto"``.
+
+        Raises
+        ------
+        ValueError
+            For an unknown button.
+        """
         if button not in BUTTONS:
             raise ValueError(f"unknown pendant button {button!r}; use one of {BUTTONS}")
-        self._button = button
+        self._button = "shift_idle" if button == "reset" else button
         self._button_until = time.monotonic() + BUTTON_SHOW_S
-        self._log("pendant", button)
+        self.last_press = (self._now(), button, by)
+        self._log("pendant", button if by == "person" else f"{button} (auto)")
+        if by == "person":
+            self.auto_hold = button == "estop"
         mode = self.values["MODE"]
+        if button == "reset":
+            self._clear_faults()
+            self._auto_armed = False
+            if mode == SafetyMode.ESTOP:
+                self.values["MODE"] = SafetyMode.IDLE
+                for p in self._arm():
+                    p.power_on(Status.RESET)
+                    p.on_reboot()
+            elif mode == SafetyMode.ACTIVE:
+                self._go_idle()
+            return
         if button == "estop":
             if mode != SafetyMode.ESTOP:
                 self.estop("pendant E-stop")
@@ -315,9 +420,39 @@ class SafetyPuck(PuckFirmware):
     def _write_zero(self, value: int) -> None:
         old = self.values.get("ZERO", 0)
         self.values["ZERO"] = value
-        if value == 1 and old != 1 and self.auto_activate:
+        if value != 1:
+            return
+        if self.auto_policy == "per-zeroing" and old != 1:
             self._auto_armed = True
             self._auto_count = 0
+        elif self.auto_policy == "per-session":
+            self._session_start("zeroed (ZERO := 1)")
+
+    def _read_zero(self) -> int:
+        value = self.values.get("ZERO", 0)
+        if value == 1 and self.auto_policy == "per-session":
+            self._session_start("found ZERO = 1")
+        return value
+
+    def _session_start(self, how: str) -> None:
+        """A driver session announced itself (per-session policy): count 5 cycles, then press."""
+        if self._auto_armed:
+            return
+        mode = self.values["MODE"]
+        if mode == SafetyMode.ACTIVE and self._arm_idle():
+            # the previous session ended with the arm IDLE and no time passed since (lockstep)
+            self._log("session_end", "board ACTIVE, every arm puck IDLE")
+            self.press("shift_idle", by="auto")
+            mode = self.values["MODE"]
+        if mode != SafetyMode.IDLE:
+            return
+        if self.auto_hold:
+            self._log("session", f"{how}; waiting for a pendant press after a fault or E-stop")
+            return
+        self.sessions += 1
+        self._auto_armed = True
+        self._auto_count = 0
+        self._log("session", how)
 
     def _write_ifault(self, value: int) -> None:
         self.values["IFAULT"] = max(0, value)
@@ -354,6 +489,50 @@ class SafetyPuck(PuckFirmware):
         return word
 
     _vel_warn = False
+
+    def state(self) -> dict:
+        """A JSON-friendly view of the board and the pendant (``wamctl sim status``)."""
+        pen = self.pen()
+        vel = pen & 0b111
+        names = lambda bits: _STATUS_NAMES[(bits & 0b111).bit_length() - 1]  # noqa: E731
+        faults = [
+            n
+            for n, v in (
+                ("velocity", self.status_vel),
+                ("torque", self.status_torque),
+                ("heartbeat", self.status_hb),
+            )
+            if v == FAULT
+        ]
+        last = self.last_press
+        return {
+            "mode": SafetyMode(self.values["MODE"]).name,
+            "zero": self.values.get("ZERO", 0),
+            "status": {
+                "velocity": names(vel),
+                "torque": names(pen >> 3),
+                "voltage": names(pen >> 6),
+                "heartbeat": names(pen >> 9),
+                "other": names(pen >> 12),
+            },
+            "latched_faults": faults,
+            "speed_m_s": self.speed,
+            "max_torque": self.max_torque,
+            "pendant": {
+                "display": _DISPLAY_CHAR.get((pen >> 16) & 0xFF, "?"),
+                "idle_light": bool(pen & (1 << 24)),
+                "activate_light": bool(pen & (1 << 25)),
+                "auto_activate": self.auto_policy,
+                "auto_hold": self.auto_hold,
+                "waiting_cycles": (
+                    AUTO_ACTIVATE_CYCLES - self._auto_count if self._auto_armed else None
+                ),
+                "sessions": self.sessions,
+                "last_press": (
+                    None if last is None else {"t": last[0], "button": last[1], "by": last[2]}
+                ),
+            },
+        }
 
     # ------------------------------------------------------------------ what it overhears
 
@@ -408,7 +587,7 @@ class SafetyPuck(PuckFirmware):
             if self._auto_count >= AUTO_ACTIVATE_CYCLES:
                 self._auto_armed = False
                 self._log("auto_activate", f"after {AUTO_ACTIVATE_CYCLES} cycles with ZERO = 1")
-                self.press("shift_activate")
+                self.press("shift_activate", by="auto")
                 mode = self.values["MODE"]
         if prev is None:
             return
@@ -461,28 +640,44 @@ class SafetyPuck(PuckFirmware):
             and t - self._last_pos_t > HEARTBEAT_TIMEOUT
         ):
             self._hb_armed = False
+            if self.auto_policy == "per-session" and self._arm_idle():
+                # the driver stopped cleanly (every arm puck IDLE), then left: end of a
+                # session, and the person presses Shift+Idle; nothing to latch
+                self._log("session_end", "position replies stopped with every arm puck IDLE")
+                self.press("shift_idle", by="auto")
+                return
             self.fault(
                 "heartbeat", f"no position replies for {(t - self._last_pos_t) * 1e3:.0f} ms"
             )
 
 
 class Pendant:
-    """The WAM pendant, for tests and the auto-activate rule: ``press("shift_idle")`` etc."""
+    """The WAM pendant, for people, scripts and tests.
+
+    ``press("shift_activate")`` etc., or the verbs of ``wamctl sim pendant``:
+    ``press("activate" | "idle" | "estop" | "reset")`` (see :data:`PENDANT_VERBS`).
+    """
 
     BUTTONS = BUTTONS
+    VERBS = tuple(PENDANT_VERBS)
 
     def __init__(self, safety: SafetyPuck, lock=None):
         self._safety = safety
         self._lock = lock
 
     def press(self, button: str) -> None:
-        """Press ``shift_idle``, ``shift_activate`` or ``estop``.
+        """Press a button (``shift_idle``, ``shift_activate``, ``estop``, ``reset``) or a verb.
 
         Raises
         ------
         ValueError
             For an unknown button.
         """
+        button = PENDANT_VERBS.get(button, button)
+        if button not in BUTTONS:
+            raise ValueError(
+                f"unknown pendant button {button!r}; use one of {tuple(PENDANT_VERBS)}"
+            )
         if self._lock is None:
             self._safety.press(button)
         else:

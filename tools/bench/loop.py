@@ -14,6 +14,9 @@ Figures (targets from the issue):
 * ``missed_replies_per_1e4``: missing position replies per 10⁴ ticks, target 0;
 * ``cpu_us_per_tick``: process CPU (control thread + bus reader thread + spin) per tick,
   next to the bare loop's (the spin alone) and the control thread's share;
+* ``max_joint_drift_rad``: max over joints of |q_end − q_start| of the floating arm, target
+  ≤ 0.02 rad (issue 12: the wrist must not turn about the tool point, which the tool drift
+  would hide);
 * ``stretch_1khz``: the same at 1 kHz (shorter run), reported, not a target.
 
 Lateness is wake-up time minus deadline (hybrid sleep + spin; see
@@ -172,6 +175,8 @@ def figures(res: dict, bare: dict, period: float) -> dict[str, Any]:
         "p99_lateness_ratio": {"value": ratio, "target": 1.2, "ok": bool(ratio <= 1.2 and not failed)},
         "missed_replies_per_1e4": {"value": missed, "target": 0,
                                    "ok": bool(res.get("missed_replies", 0) == 0 and not failed)},
+        "max_joint_drift_rad": {"value": res.get("max_joint_drift_rad"), "target": 0.02,
+                                "ok": bool(not failed and res.get("max_joint_drift_rad", 1) <= 0.02)},
         "completed": {"value": not failed, "error": res.get("error")},
         "p99_lateness_us": {"control": lat["p99"], "bare": bare["lateness_us"]["p99"],
                             "excess": lat["p99"] - bare["lateness_us"]["p99"]},
@@ -181,7 +186,7 @@ def figures(res: dict, bare: dict, period: float) -> dict[str, Any]:
         "control": {"period_s": period, **{k: res.get(k) for k in (
             "ticks", "active_seconds", "late_ticks", "missed_replies", "missed_reply_ticks",
             "skipped_deadlines", "lateness_us", "work_us", "period_measured_s", "rate_hz",
-            "tool_drift_m")}},
+            "tool_drift_m", "max_joint_drift_rad")}},
         "bare": {k: v for k, v in bare.items() if k != "clock"},
     }
 

@@ -10,8 +10,16 @@ the CPU allows (10 simulated seconds take a few wall seconds); without ``--locks
 loop runs in real time (absolute deadlines, hybrid sleep + spin; ``--sched-fifo`` and
 ``--cpu`` are requested and reported, never required).
 
+The clock follows the peer: against a simulator in another process (``--bus
+remote:...``) the driver reads which clock it runs from its safety puck (``X6``/``X7``, see
+:mod:`wamctl.puck.sim_clock`) and refuses a mismatch: a lockstep simulator needs
+``--lockstep`` (its time moves only with the ticks), and ``--lockstep`` needs a lockstep
+simulator.
+
 JSON (``--json``): ``tool_drift_m`` (largest tool displacement from its position at
-activation), ``ticks``, ``late_ticks``, ``missed_replies``, ``lateness_us`` (p50/p90/p99/
+activation), ``max_joint_drift_rad`` (largest |q_end − q_start| over the joints, the wrist's
+turning that the tool figure hides), ``sim_clock`` (the peer's clock, ``null`` on hardware),
+``ticks``, ``late_ticks``, ``missed_replies``, ``lateness_us`` (p50/p90/p99/
 p999/max), ``period_s``, ``sched_fifo`` (granted?), ``mode`` (lockstep/realtime),
 ``active_seconds``, ``wall_s``, ``robot``, ...
 """
@@ -25,7 +33,7 @@ from wamctl.cli.common import add_bus_arguments, bus_session, emit
 from wamctl.cli.discover import add_wake_argument, wake_settle
 from wamctl.errors import ConfigurationError
 
-__all__ = ["register", "run"]
+__all__ = ["check_clock", "register", "run"]
 
 
 def register(subparsers) -> None:
@@ -79,6 +87,8 @@ def run(args: argparse.Namespace) -> int:
         wam = robot.wam
         if wam is None:
             raise ConfigurationError("no arm on the bus")
+        sim_clock = check_clock(args, session, robot)
+        lockstep = lockstep or sim_clock == "lockstep"
         if wam.n_dof != 7:
             raise ConfigurationError(f"gravity-comp needs the 7-DOF model; this is a {robot.kind}")
         dyn = WamDynamics(hand=robot.hand is not None or bool(args.sim and not args.no_hand),
@@ -100,7 +110,9 @@ def run(args: argparse.Namespace) -> int:
         "robot": robot.kind,
         "mode": "lockstep" if lockstep else "realtime",
         "bus": session.spec,
+        "sim_clock": sim_clock,
         "tool_drift_m": result["tool_drift_m"],
+        "max_joint_drift_rad": result["max_joint_drift_rad"],
         "ticks": result["ticks"],
         "late_ticks": result["late_ticks"],
         "missed_replies": result["missed_replies"],
@@ -133,10 +145,37 @@ def run(args: argparse.Namespace) -> int:
     text = (
         f"gravity compensation on {robot.kind} ({payload['mode']}, {args.rate:.0f} Hz): "
         f"{payload['active_seconds']:.2f} s powered, "
-        f"tool drift {payload['tool_drift_m'] * 1e3:.2f} mm\n"
+        f"tool drift {payload['tool_drift_m'] * 1e3:.2f} mm, "
+        f"joint drift {payload['max_joint_drift_rad']:.4f} rad\n"
         f"ticks {payload['ticks']}, late {payload['late_ticks']}, "
         f"missed replies {payload['missed_replies']}, "
         f"lateness p50 {lat.get('p50', 0):.1f} µs p99 {lat.get('p99', 0):.1f} µs, SCHED_FIFO {fifo}"
     )
     emit(args, payload, text)
     return 0
+
+
+def check_clock(args: argparse.Namespace, session, robot) -> str | None:
+    """The peer's clock (``"lockstep"``, ``"realtime"``, ``None`` = hardware); refuse a mismatch.
+
+    Raises
+    ------
+    ConfigurationError
+        A lockstep simulator without ``--lockstep``, or ``--lockstep`` against a peer that
+        does not run one (one line saying which and what to do).
+    """
+    from wamctl.puck.sim_clock import peer_clock
+
+    clock = peer_clock(lambda name: robot.safety.puck.get(name, timeout=0.05, retries=1))
+    if session.server is not None:
+        return clock  # --sim: the clock is the one this process asked for
+    if clock == "lockstep" and not args.lockstep:
+        raise ConfigurationError(
+            f"the simulator on {session.spec} runs in lockstep (its time moves only with this "
+            "loop's ticks): add --lockstep, or serve it without --lockstep for real time")
+    if args.lockstep and clock != "lockstep":
+        what = "a real-time simulator" if clock == "realtime" else "no simulator (hardware?)"
+        raise ConfigurationError(
+            f"--lockstep needs a lockstep simulator, but {session.spec} is {what}: "
+            "drop --lockstep, or start `wamctl sim serve --lockstep`")
+    return clock

@@ -1,9 +1,20 @@
-"""``wamctl sim serve``: run the simulated WAM + BarrettHand as its own process.
+"""``wamctl sim serve|pendant|status``: the simulated WAM + BarrettHand as its own process.
 
 ::
 
     wamctl sim serve [--lockstep] [--scene NAME] [--port N] [--bus SPEC] [--seed N]
-                     [--ft] [--no-hand] [--json]
+                     [--ft] [--no-hand] [--auto-activate per-session|per-zeroing|off] [--json]
+    wamctl sim pendant activate|idle|estop|reset [--port N] [--json]
+    wamctl sim status [--port N] [--json]
+
+``serve`` runs the simulator until SIGTERM/SIGINT; ``pendant`` and ``status`` talk to a running
+one through its control interface (``POST /sim`` on the same port, 127.0.0.1 only; see
+``sim_bus/control.py``): press the pendant as a person at the robot would, or see the clock,
+scene, seed, simulated time, safety mode and pendant, every puck's STAT and MODE, active
+faults and the frame counters. With the default ``--auto-activate per-session`` the simulated
+person presses Shift+Activate for each new driver session (after it zeroed or found ZERO = 1
+and ran 5 position cycles), but not after a fault or an E-stop: then ``wamctl sim pendant
+activate`` (or ``reset``, which also releases an E-stop) is the press.
 
 The emulator owns an in-process bus — by default a ``wamsim`` channel (``sim:NAME``), on which
 the pucks answer in the thread that delivers the frame, so the python-can-remote server's
@@ -32,9 +43,12 @@ import threading
 
 from wamctl.cli.common import emit
 
-__all__ = ["DEFAULT_PORT", "register", "run"]
+__all__ = ["DEFAULT_PORT", "PENDANT_VERBS", "control_request", "register", "run", "run_pendant",
+           "run_status"]
 
 DEFAULT_PORT = 54701
+#: ``wamctl sim pendant`` verbs (the simulator maps them to its buttons).
+PENDANT_VERBS = ("activate", "idle", "estop", "reset")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -62,7 +76,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     serve.add_argument("--ft", action="store_true", help="add the wrist F/T sensor (puck 8)")
     serve.add_argument("--no-hand", action="store_true", help="no BarrettHand (pucks 11-14)")
     serve.add_argument(
-        "--no-auto-activate", action="store_true", help="never press Shift+Activate automatically"
+        "--auto-activate",
+        choices=("per-session", "per-zeroing", "off"),
+        default="per-session",
+        help="when the simulated person presses Shift+Activate (default per-session)",
+    )
+    serve.add_argument(
+        "--no-auto-activate", action="store_true", help="same as --auto-activate off"
     )
     serve.add_argument(
         "--control-period",
@@ -75,7 +95,27 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     serve.add_argument("--json", action="store_true", help="print the ready line as JSON")
     serve.set_defaults(func=run)
+
+    pendant = verbs.add_parser(
+        "pendant", help="press the pendant of a running simulator (as a person would)"
+    )
+    pendant.add_argument("button", choices=PENDANT_VERBS, help="what to press")
+    _add_client_arguments(pendant)
+    pendant.set_defaults(func=run_pendant)
+
+    status = verbs.add_parser("status", help="show the state of a running simulator")
+    _add_client_arguments(status)
+    status.set_defaults(func=run_status)
     parser.set_defaults(func=_help(parser))
+
+
+def _add_client_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--port", type=int, default=DEFAULT_PORT,
+        help=f"the simulator's port on 127.0.0.1 (default {DEFAULT_PORT})",
+    )
+    p.add_argument("--timeout", type=float, default=5.0, help="seconds to wait (default 5)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
 def _help(parser: argparse.ArgumentParser):
@@ -116,7 +156,7 @@ def run(args: argparse.Namespace) -> int:
             seed=args.seed,
             hand=not args.no_hand,
             ft=args.ft,
-            auto_activate=not args.no_auto_activate,
+            auto_activate="off" if args.no_auto_activate else args.auto_activate,
         )
     except ValueError as exc:
         raise ConfigurationError(str(exc)) from exc
@@ -136,13 +176,16 @@ def run(args: argparse.Namespace) -> int:
     try:
         if port is not None:
             interface = "wamsim" if parsed.kind == "sim" else "virtual"
-            bridge = RemoteBridge(parsed.channel, port, interface=interface).start()
+            bridge = RemoteBridge(parsed.channel, port, interface=interface, sim=server).start()
         url = f"remote:{bridge.url}" if bridge is not None else spec
         payload = {
             "url": url,
             "bus": spec,
             "port": bridge.port if bridge is not None else None,
             "lockstep": server.lockstep,
+            "clock": "lockstep" if server.lockstep else "realtime",
+            "control": f"http://127.0.0.1:{bridge.port}/sim" if bridge is not None else None,
+            "auto_activate": server.safety.auto_policy,
             "scene": args.scene,
             "seed": args.seed,
             "hand": server.has_hand,
@@ -167,3 +210,99 @@ def run(args: argparse.Namespace) -> int:
         for s, h in old.items():
             signal.signal(s, h)
     return 0
+
+
+# --------------------------------------------------------------------------- control clients
+
+
+def control_request(port: int, request: dict, *, timeout: float = 5.0) -> dict:
+    """Send one control request to the simulator on 127.0.0.1:``port``; its JSON answer.
+
+    Raises
+    ------
+    BusError
+        Nobody answers there, or the answer is not the simulator's.
+    ConfigurationError
+        The simulator refused the request (its one-line reason).
+    """
+    import http.client
+    import json
+
+    from wamctl.errors import BusError, ConfigurationError
+
+    body = json.dumps(request).encode()
+    conn = http.client.HTTPConnection("127.0.0.1", port, timeout=timeout)
+    try:
+        conn.request("POST", "/sim", body, {"Content-Type": "application/json",
+                                             "Connection": "close"})
+        resp = conn.getresponse()
+        raw = resp.read()
+    except (OSError, http.client.HTTPException) as exc:
+        raise BusError(
+            f"no simulator on 127.0.0.1:{port} ({exc}); start one with "
+            f"`wamctl sim serve --port {port}`"
+        ) from None
+    finally:
+        conn.close()
+    try:
+        answer = json.loads(raw)
+    except ValueError:
+        answer = None
+    if not isinstance(answer, dict) or "ok" not in answer:
+        raise BusError(
+            f"127.0.0.1:{port} answered HTTP {resp.status} without a simulator reply "
+            "(an older `wamctl sim serve`, or another server)"
+        )
+    if not answer["ok"]:
+        raise ConfigurationError(f"the simulator refused: {answer.get('error')}")
+    return answer
+
+
+def run_pendant(args: argparse.Namespace) -> int:
+    """``wamctl sim pendant VERB``: press the pendant; prints the safety MODE before/after."""
+    answer = control_request(args.port, {"cmd": "pendant", "button": args.button},
+                             timeout=args.timeout)["pendant"]
+    emit(args, answer, f"wamctl sim: pressed {args.button} ({answer['button']}): "
+                       f"safety {answer['mode_before']} -> {answer['mode']}")
+    return 0
+
+
+def run_status(args: argparse.Namespace) -> int:
+    """``wamctl sim status``: the simulator's clock, safety, pendant, pucks and counters."""
+    st = control_request(args.port, {"cmd": "status"}, timeout=args.timeout)["status"]
+    emit(args, st, _status_text(st))
+    return 0
+
+
+def _status_text(st: dict) -> str:
+    clock = st["clock"]
+    rate = clock.get("sim_seconds_per_wall_second")
+    kind = "lockstep" if clock["kind"] == "lockstep" else "real time"
+    saf = st["safety"]
+    pen = saf["pendant"]
+    last = pen.get("last_press")
+    pucks = ", ".join(
+        f"{pid} {p['stat']}" + (f"/{p['mode']}" if "mode" in p else "")
+        for pid, p in st["pucks"].items()
+    )
+    c = st["counters"]
+    lines = [
+        f"clock      {kind}, physics {clock['physics_dt'] * 1e3:g} ms, control period "
+        f"{clock['control_period'] * 1e3:g} ms"
+        + (f", {rate:.3f} simulated s per wall s" if rate is not None else ""),
+        f"scene      {st['scene']} (seed {st['seed']}), simulated time {st['sim_time']:.3f} s"
+        + (", arm resting" if st.get("arm_resting") else ""),
+        f"safety     {saf['mode']}, ZERO {saf['zero']}, display '{pen['display']}', "
+        f"latched faults: {', '.join(saf['latched_faults']) or 'none'}",
+        f"pendant    auto-activate {pen['auto_activate']}"
+        + (", HOLD (waiting for a press after a fault or E-stop)" if pen["auto_hold"] else "")
+        + (f", activating in {pen['waiting_cycles']} cycles" if pen["waiting_cycles"] else "")
+        + (f", last press {last['button']} by {last['by']} at {last['t']:.3f} s" if last else ""),
+        f"pucks      {pucks}",
+        f"faults     {', '.join(f'{k}={v}' for k, v in st['faults'].items()) or 'none'}",
+        f"counters   frames in {c['frames_in']}, out {c['frames_out']}, bad {c['bad_frames']}, "
+        f"ticks {c['ticks']}",
+    ]
+    if st.get("error"):
+        lines.append(f"error      {st['error']}")
+    return "\n".join(lines)

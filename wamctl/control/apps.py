@@ -101,6 +101,8 @@ def run_gravity_compensation(
     -------
     dict
         The runner's summary plus ``tool_drift_m``, ``tool_drift_final_m``,
+        ``max_joint_drift_rad`` (max over joints of ``|q_end - q_start|``, 0 if never
+        activated: a joint that turns about the tool point does not show in the tool drift),
         ``active_seconds``, ``activated_after_s``, ``saturated_ticks``, ``q_start``,
         ``q_end``.
 
@@ -157,7 +159,9 @@ def run_gravity_compensation(
 def _result(runner: LoopRunner, summary: dict[str, Any], drift: ToolDrift, limits: TorqueLimits,
             q_start: np.ndarray, period: float, interrupted: bool) -> dict[str, Any]:
     st = runner.state
+    joint_drift = float(np.max(np.abs(st.q - q_start))) if st.armed and st.q.size else 0.0
     summary.update(
+        max_joint_drift_rad=joint_drift,
         tool_drift_m=drift.max_drift,
         tool_drift_final_m=drift.last_drift,
         active_seconds=max(0, st.tick - st.armed_tick) * period if st.armed else 0.0,
