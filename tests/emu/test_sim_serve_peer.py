@@ -143,7 +143,7 @@ def _session(server, clock, seconds: float = 10.0) -> dict:
     bus = open_bus(server.channel)
     d = Dispatcher(bus)
     try:
-        robot = connect(d, wake_settle=0.05, ft=False)
+        robot = connect(d, wake_settle=0.05, ft=False, probe_window=0.25)
         return run_gravity_compensation(
             robot.wam, seconds=seconds, clock=clock, dynamics=WamDynamics(),
             watchdog=Watchdog(max_missed=50, max_late=10**6), activate_timeout=20.0)
@@ -172,16 +172,28 @@ def test_two_sessions_in_a_row_real_time_in_process(sim_server):
 
     server = sim_server(lockstep=False, seed=7)
     done = 0
+    stalls: list[str] = []
     for _attempt in range(2 * ATTEMPTS):
         try:
             res = _session(server, RealTimeClock(spin=350e-6))
         except (SafetyFault, WatchdogError) as exc:
             assert _stalled(f"{type(exc).__name__} {exc}"), exc
+            stalls.append(f"{type(exc).__name__}: {exc}")
             server.press_pendant("idle")
             continue
         assert res["active_seconds"] == pytest.approx(10.0)
-        assert res["max_joint_drift_rad"] <= DRIFT_BOUND, res["max_joint_drift_rad"]
+        assert res["max_joint_drift_rad"] <= DRIFT_BOUND, {
+            k: res.get(k) for k in ("max_joint_drift_rad", "q_start", "q_end", "late_ticks",
+                                    "missed_replies", "skipped_deadlines", "lateness_us")}
         done += 1
         if done == 2:
             break
-    assert done == 2
+    assert done == 2, stalls
+
+
+def test_no_press_names_the_pendant_command(sim_process, capsys):
+    sp = sim_process("--lockstep", "--auto-activate", "off")
+    rc, out = _cli(capsys, "gravity-comp", "--bus", sp.spec, "--lockstep", "--seconds", "1",
+                   "--json", "--activate-timeout", "1")
+    assert rc == 2 and out["error"] == "SafetyFault"
+    assert f"wamctl sim pendant activate --port {sp.info['port']}" in out["message"]

@@ -31,7 +31,7 @@ import time
 
 from wamctl.cli.common import add_bus_arguments, bus_session, emit
 from wamctl.cli.discover import add_wake_argument, wake_settle
-from wamctl.errors import ConfigurationError
+from wamctl.errors import ConfigurationError, SafetyFault
 
 __all__ = ["check_clock", "register", "run"]
 
@@ -99,11 +99,17 @@ def run(args: argparse.Namespace) -> int:
             clock = RealTimeClock(spin=args.spin_us * 1e-6, sched_fifo=args.sched_fifo,
                                   cpu=args.cpu)
         t0 = time.perf_counter()
-        result = run_gravity_compensation(
-            wam, seconds=args.seconds or None, clock=clock, dynamics=dyn, period=period,
-            watchdog=Watchdog(max_missed=args.max_missed, max_late=args.max_late),
-            activate_timeout=args.activate_timeout,
-        )
+        try:
+            result = run_gravity_compensation(
+                wam, seconds=args.seconds or None, clock=clock, dynamics=dyn, period=period,
+                watchdog=Watchdog(max_missed=args.max_missed, max_late=args.max_late),
+                activate_timeout=args.activate_timeout,
+            )
+        except SafetyFault as exc:
+            hint = _pendant_hint(session.spec, exc.code) if sim_clock is not None else None
+            if hint is None:
+                raise
+            raise SafetyFault(f"{exc}; {hint}", code=exc.code) from exc
         total = time.perf_counter() - t0
     clock_info = result.pop("clock", {})
     payload = {
@@ -179,3 +185,21 @@ def check_clock(args: argparse.Namespace, session, robot) -> str | None:
             f"--lockstep needs a lockstep simulator, but {session.spec} is {what}: "
             "drop --lockstep, or start `wamctl sim serve --lockstep`")
     return clock
+
+
+def _pendant_hint(spec: str, code: str | None) -> str | None:
+    """How to press the simulator's pendant, for a ``remote:ws://127.0.0.1:PORT/`` bus."""
+    import re
+
+    m = re.match(r"remote:wss?://(?:127\.0\.0\.1|localhost):(\d+)/?$", spec or "")
+    if m is None:
+        return None
+    port = m.group(1)
+    if code == "idle":
+        return (f"on the simulator, run `wamctl sim pendant activate --port {port}` while "
+                "this command waits (after a fault or an E-stop it waits for a press)")
+    if code in ("heartbeat", "torque", "velocity", "estop"):
+        verb = "reset" if code == "estop" else "idle"
+        return (f"the simulator now waits for a press: `wamctl sim pendant {verb} --port {port}` "
+                "lets it activate the next session")
+    return None
