@@ -33,7 +33,10 @@ MOTOR_BEHAVIOUR = {
     "CTS",
     "IPNM",
 }
-SAFETY_BEHAVIOUR = {"STAT", "MODE", "SAVE", "LOAD", "DEF", "ROLE", "VERS", "PEN", "IFAULT"}
+# X6/X7: the simulator signature and clock (read-only, wamctl/puck/sim_clock.py)
+SAFETY_BEHAVIOUR = {
+    "STAT", "MODE", "SAVE", "LOAD", "DEF", "ROLE", "VERS", "PEN", "IFAULT", "X6", "X7",
+}
 SPECIAL_GET = {"P", "FT", "A"}
 FT_BEHAVIOUR = {
     "STAT",
