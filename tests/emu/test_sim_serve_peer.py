@@ -5,8 +5,8 @@ one) and in process: two gravity-compensation sessions in a row against one simu
 activated by the simulated person, each with every joint held (``max_joint_drift_rad`` ≤ 0.02
 rad over 10 s) in lockstep, in process real time and across processes in real time; the
 pendant and status commands over the control interface; the clock check of ``gravity-comp``.
-The real-time runs use a lenient watchdog: they measure the drift, not this shared VM's
-lateness. A stall of this VM longer than the safety board's 50 ms heartbeat is a heartbeat
+The real-time runs use a lenient watchdog and ask for SCHED_FIFO (granted here, never
+required): they measure the drift, not this shared VM's lateness. A stall of this VM longer than the safety board's 50 ms heartbeat is a heartbeat
 fault, as on the robot; the real-time tests then do what the person would (press Shift+Idle,
 which lifts the hold) and run that session again, at most :data:`ATTEMPTS` times.
 """
@@ -25,7 +25,7 @@ from wamctl.cli.main import main
 pytestmark = [pytest.mark.remote, pytest.mark.timeout(240)]
 
 DRIFT_BOUND = 0.02  # rad, over 10 s (issue 12)
-LENIENT = ["--max-missed", "50", "--max-late", "1000000"]
+LENIENT = ["--max-missed", "50", "--max-late", "1000000", "--sched-fifo"]
 ATTEMPTS = 3
 STALLS = ("heartbeat", "WatchdogError")  # what a host stall looks like
 
@@ -117,7 +117,7 @@ def test_no_simulator_and_a_busy_port_are_one_line(sim_process, capsys):
 
 @pytest.mark.slow
 def test_two_sessions_in_a_row_real_time_across_processes(sim_process, capsys):
-    sp = sim_process("--seed", "5")
+    sp = sim_process("--seed", "5", "--sched-fifo")  # requested, not required
     assert sp.info["clock"] == "realtime"
     port = str(sp.info["port"])
     for _ in range(2):
@@ -175,7 +175,7 @@ def test_two_sessions_in_a_row_real_time_in_process(sim_server):
     stalls: list[str] = []
     for _attempt in range(2 * ATTEMPTS):
         try:
-            res = _session(server, RealTimeClock(spin=350e-6))
+            res = _session(server, RealTimeClock(spin=350e-6, sched_fifo=True))
         except (SafetyFault, WatchdogError) as exc:
             assert _stalled(f"{type(exc).__name__} {exc}"), exc
             stalls.append(f"{type(exc).__name__}: {exc}")

@@ -67,8 +67,10 @@ class NullIO:
         return True
 
 
-def start_sim(seed: int) -> tuple[subprocess.Popen, dict]:
+def start_sim(seed: int, sched_fifo: bool = False) -> tuple[subprocess.Popen, dict]:
     cmd = [sys.executable, "-m", "wamctl", "sim", "serve", "--port", "0", "--json", "--seed", str(seed)]
+    if sched_fifo:  # the emulator stands in for hardware, which a loaded host does not stall
+        cmd.append("--sched-fifo")
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     assert proc.stdout is not None
     line = proc.stdout.readline()
@@ -117,7 +119,7 @@ def control_run(args: argparse.Namespace, period: float, seconds: float, seed: i
     from wamctl.errors import WamError
     from wamctl.robot import connect
 
-    proc, info = start_sim(seed)
+    proc, info = start_sim(seed, sched_fifo=not args.no_sched_fifo)
     try:
         bus = open_bus(info["url"])
         d = Dispatcher(bus)
@@ -248,7 +250,7 @@ def main(argv: list[str] | None = None) -> int:
         "period_s": 0.002,
         "seconds": seconds,
         "bare_loop": "same LoopRunner + RealTimeClock, robot io without work, half before and half after",
-        "sched_fifo_requested": not args.no_sched_fifo,
+        "sched_fifo_requested": not args.no_sched_fifo,  # control thread and emulator process
         "sched_fifo_granted": bool(clock.get("sched_fifo", False)),
         "cpu_pinned": clock.get("cpu"),
         "timer_slack_ns": clock.get("timer_slack_ns"),

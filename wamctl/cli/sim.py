@@ -93,6 +93,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     serve.add_argument(
         "--physics-dt", type=float, default=0.001, help="physics step [s] (default 0.001)"
     )
+    serve.add_argument(
+        "--sched-fifo", type=int, nargs="?", const=40, default=None, metavar="PRIO",
+        help="ask for SCHED_FIFO (default priority 40) for the simulator's threads: a real-time "
+        "peer then keeps its pace on a loaded host (requested and reported, never required)",
+    )
     serve.add_argument("--json", action="store_true", help="print the ready line as JSON")
     serve.set_defaults(func=run)
 
@@ -167,6 +172,8 @@ def run(args: argparse.Namespace) -> int:
 
     old = {s: signal.signal(s, _on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
     bridge = None
+    # before any thread starts: Linux threads inherit the policy of the thread that made them
+    fifo = _sched_fifo(args.sched_fifo) if args.sched_fifo is not None else None
     server.start()
     # Everything built so far (MuJoCo model, pucks, imports: ~10⁵ objects) is long-lived:
     # move it out of the collector's reach, so that a collection never walks it and stalls
@@ -186,6 +193,7 @@ def run(args: argparse.Namespace) -> int:
             "clock": "lockstep" if server.lockstep else "realtime",
             "control": f"http://127.0.0.1:{bridge.port}/sim" if bridge is not None else None,
             "auto_activate": server.safety.auto_policy,
+            "sched_fifo": fifo,
             "scene": args.scene,
             "seed": args.seed,
             "hand": server.has_hand,
@@ -210,6 +218,15 @@ def run(args: argparse.Namespace) -> int:
         for s, h in old.items():
             signal.signal(s, h)
     return 0
+
+
+def _sched_fifo(priority: int) -> str | bool:
+    """SCHED_FIFO at ``priority`` for this thread (and the threads it starts): True or why not."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(priority)))
+    except (AttributeError, OSError, ValueError) as exc:
+        return f"not granted: {exc}"
+    return True
 
 
 # --------------------------------------------------------------------------- control clients
