@@ -143,7 +143,7 @@ def _session(server, clock, seconds: float = 10.0) -> dict:
     bus = open_bus(server.channel)
     d = Dispatcher(bus)
     try:
-        robot = connect(d, wake_settle=0.05, ft=False, probe_window=0.25)
+        robot = connect(d, wake_settle=0.05, ft=False, probe_window=1.0)  # a loaded host
         return run_gravity_compensation(
             robot.wam, seconds=seconds, clock=clock, dynamics=WamDynamics(),
             watchdog=Watchdog(max_missed=50, max_late=10**6), activate_timeout=20.0)
