@@ -808,7 +808,9 @@ class SimServer:
                 "pucks": pucks,
                 "faults": faults,
                 "counters": counters,
-                "error": None if self.error is None else f"{type(self.error).__name__}: {self.error}",
+                "error": (
+                    None if self.error is None else f"{type(self.error).__name__}: {self.error}"
+                ),
                 "events": [list(e) for e in self.events[-20:]],
             }
 

@@ -6,9 +6,10 @@ activated by the simulated person, each with every joint held (``max_joint_drift
 rad over 10 s) in lockstep, in process real time and across processes in real time; the
 pendant and status commands over the control interface; the clock check of ``gravity-comp``.
 The real-time runs use a lenient watchdog and ask for SCHED_FIFO (granted here, never
-required): they measure the drift, not this shared VM's lateness. A stall of this VM longer than the safety board's 50 ms heartbeat is a heartbeat
-fault, as on the robot; the real-time tests then do what the person would (press Shift+Idle,
-which lifts the hold) and run that session again, at most :data:`ATTEMPTS` times.
+required): they measure the drift, not this shared VM's lateness. A stall of this VM longer
+than the safety board's 50 ms heartbeat is a heartbeat fault, as on the robot; the real-time
+tests then do what the person would (press Shift+Idle, which lifts the hold) and run that
+session again, at most :data:`ATTEMPTS` times.
 """
 
 from __future__ import annotations
