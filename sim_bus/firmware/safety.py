@@ -437,6 +437,7 @@ class SafetyPuck(PuckFirmware):
     def _session_start(self, how: str) -> None:
         """A driver session announced itself (per-session policy): count 5 cycles, then press."""
         if self._auto_armed:
+            self._auto_count = 0  # 5 cycles of *this* session (the last one may not have run)
             return
         mode = self.values["MODE"]
         if mode == SafetyMode.ACTIVE and self._arm_idle():

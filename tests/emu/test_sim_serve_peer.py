@@ -5,8 +5,8 @@ one) and in process: two gravity-compensation sessions in a row against one simu
 activated by the simulated person, each with every joint held (``max_joint_drift_rad`` ≤ 0.02
 rad over 10 s) in lockstep, in process real time and across processes in real time; the
 pendant and status commands over the control interface; the clock check of ``gravity-comp``.
-The real-time runs use a lenient watchdog and ask for SCHED_FIFO (granted here, never
-required): they measure the drift, not this shared VM's lateness. A stall of this VM longer
+The real-time runs use a lenient watchdog (and across processes ask for SCHED_FIFO, granted
+here, never required): they measure the drift, not this shared VM's lateness. A stall of this VM longer
 than the safety board's 50 ms heartbeat is a heartbeat fault, as on the robot; the real-time
 tests then do what the person would (press Shift+Idle, which lifts the hold) and run that
 session again, at most :data:`ATTEMPTS` times.
@@ -176,7 +176,7 @@ def test_two_sessions_in_a_row_real_time_in_process(sim_server):
     stalls: list[str] = []
     for _attempt in range(2 * ATTEMPTS):
         try:
-            res = _session(server, RealTimeClock(spin=350e-6, sched_fifo=True))
+            res = _session(server, RealTimeClock(spin=350e-6))
         except (SafetyFault, WatchdogError) as exc:
             assert _stalled(f"{type(exc).__name__} {exc}"), exc
             stalls.append(f"{type(exc).__name__}: {exc}")
