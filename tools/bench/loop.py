@@ -14,6 +14,9 @@ Figures (targets from the issue):
 * ``missed_replies_per_1e4``: missing position replies per 10⁴ ticks, target 0;
 * ``cpu_us_per_tick``: process CPU (control thread + bus reader thread + spin) per tick,
   next to the bare loop's (the spin alone) and the control thread's share;
+* ``max_joint_drift_rad``: max over joints of |q_end − q_start| of the floating arm, target
+  ≤ 0.02 rad (issue 12: the wrist must not turn about the tool point, which the tool drift
+  would hide);
 * ``stretch_1khz``: the same at 1 kHz (shorter run), reported, not a target;
 * ``recording_p99_lateness_ratio``: a second 500 Hz run with the teach-mode recorder on
   (:class:`wamctl.record.RecordingWriter` fed every tick from ``on_tick`` and every CAN frame
@@ -73,8 +76,10 @@ class NullIO:
         return True
 
 
-def start_sim(seed: int) -> tuple[subprocess.Popen, dict]:
+def start_sim(seed: int, sched_fifo: bool = False) -> tuple[subprocess.Popen, dict]:
     cmd = [sys.executable, "-m", "wamctl", "sim", "serve", "--port", "0", "--json", "--seed", str(seed)]
+    if sched_fifo:  # the emulator stands in for hardware, which a loaded host does not stall
+        cmd.append("--sched-fifo")
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     assert proc.stdout is not None
     line = proc.stdout.readline()
@@ -241,7 +246,7 @@ def control_run(args: argparse.Namespace, period: float, seconds: float, seed: i
     from wamctl.errors import WamError
     from wamctl.robot import connect
 
-    proc, info = start_sim(seed)
+    proc, info = start_sim(seed, sched_fifo=not args.no_sched_fifo)
     try:
         bus = open_bus(info["url"])
         d = Dispatcher(bus)
@@ -307,6 +312,8 @@ def figures(res: dict, bare: dict, period: float) -> dict[str, Any]:
         "p99_lateness_ratio": {"value": ratio, "target": 1.2, "ok": bool(ratio <= 1.2 and not failed)},
         "missed_replies_per_1e4": {"value": missed, "target": 0,
                                    "ok": bool(res.get("missed_replies", 0) == 0 and not failed)},
+        "max_joint_drift_rad": {"value": res.get("max_joint_drift_rad"), "target": 0.02,
+                                "ok": bool(not failed and res.get("max_joint_drift_rad", 1) <= 0.02)},
         "completed": {"value": not failed, "error": res.get("error")},
         "p99_lateness_us": {"control": lat["p99"], "bare": bare["lateness_us"]["p99"],
                             "excess": lat["p99"] - bare["lateness_us"]["p99"]},
@@ -316,7 +323,7 @@ def figures(res: dict, bare: dict, period: float) -> dict[str, Any]:
         "control": {"period_s": period, **{k: res.get(k) for k in (
             "ticks", "active_seconds", "late_ticks", "missed_replies", "missed_reply_ticks",
             "skipped_deadlines", "lateness_us", "work_us", "period_measured_s", "rate_hz",
-            "tool_drift_m")}},
+            "tool_drift_m", "max_joint_drift_rad")}},
         "bare": {k: v for k, v in bare.items() if k != "clock"},
     }
 
@@ -414,7 +421,7 @@ def main(argv: list[str] | None = None) -> int:
         "period_s": 0.002,
         "seconds": seconds,
         "bare_loop": "same LoopRunner + RealTimeClock, robot io without work, half before and half after",
-        "sched_fifo_requested": not args.no_sched_fifo,
+        "sched_fifo_requested": not args.no_sched_fifo,  # control thread and emulator process
         "sched_fifo_granted": bool(clock.get("sched_fifo", False)),
         "cpu_pinned": clock.get("cpu"),
         "timer_slack_ns": clock.get("timer_slack_ns"),
