@@ -48,6 +48,10 @@ class MPController:
         Attractor rate [1/s].
     max_speed, max_angular_speed : float
     damping, angular_damping, null_damping : float
+        ``D`` of the position rows [N·s/m], of the orientation rows when the orientation is
+        controlled [N·m·s/rad], and the null-space joint damping [N·m·s/rad].
+    free_angular_damping : float
+        ``D`` of the orientation rows when the orientation is free.
     joint_limits : array (n, 2), optional
     limit_margin, limit_gain : float
     integral_gain : float
@@ -60,6 +64,7 @@ class MPController:
                  force: Any = None, torque: Any = None, gain: float = 3.0,
                  max_speed: float = 0.25, max_angular_speed: float = 0.8,
                  damping: float = 150.0, angular_damping: float = 6.0,
+                 free_angular_damping: float = 3.0,
                  null_damping: float = 0.5, joint_limits: Any = None,
                  limit_margin: float = 0.15, limit_gain: float = 20.0,
                  integral_gain: float = 2.0, max_integral_speed: float = 0.05,
@@ -80,7 +85,11 @@ class MPController:
         self.gain = float(gain)
         self.max_speed = float(max_speed)
         self.max_angular_speed = float(max_angular_speed)
-        self.D = np.array([damping] * 3 + [angular_damping] * 3, dtype=float)
+        # a free orientation is damped more lightly than a controlled one: heavy damping of
+        # the tool's rotation while only the position is driven makes the arm unfold from a
+        # folded pose through the null space (measured from the WAM's home pose)
+        rot = angular_damping if self.goal_orientation is not None else free_angular_damping
+        self.D = np.array([damping] * 3 + [rot] * 3, dtype=float)
         self.null_damping = float(null_damping)
         if joint_limits is None:
             from wamctl.models.config import JOINT_LIMITS
