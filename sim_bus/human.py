@@ -214,6 +214,11 @@ class HumanTask:
         ``f(world)``: put the object back between demonstrations (ground truth).
     open_between : bool
         Press hand ``open`` between demonstrations (after putting the object back).
+    press_at : float
+        A step that is reached (not switched early) is left once the tool is within
+        ``tolerance`` and this fraction of its path's time has passed: 1.0 waits for the
+        path to end; a person presses the next key as the hand arrives (e.g. 0.85), not
+        after it has stopped, so the key does not come after a still pause.
     """
 
     steps: tuple[HumanStep, ...]
@@ -232,6 +237,7 @@ class HumanTask:
     step_timeout: float = 6.0
     put_back: Callable[[Any], None] | None = None
     open_between: bool = True
+    press_at: float = 1.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "steps", tuple(self.steps))
@@ -1035,7 +1041,8 @@ class VirtualHuman:
             blocked = t - self._still >= 0.2
         else:
             self._still = math.nan
-        if tau >= 1.0 and (err < task.tolerance or blocked) \
+        ready = tau >= (1.0 if last else task.press_at)
+        if ready and (err < task.tolerance or blocked) \
                 and self._ang_err < task.angle_tolerance:
             if self._since != self._since:
                 self._since = t

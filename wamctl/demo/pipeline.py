@@ -55,6 +55,9 @@ __all__ = ["DemoOptions", "library_path", "run_demo"]
 LIBRARY = "pick_place.toml"
 #: Seconds between the human's MP key and hand key (two key presses, one after the other).
 HAND_DELAY = 0.4
+#: The human presses the key of the next MP as the tool arrives (this fraction of the way's
+#: time), not after a still pause at the goal.
+PRESS_AT = 0.85
 
 
 def library_path(name: str = LIBRARY) -> Path:
@@ -140,7 +143,7 @@ def demo_task(scene: Any, library: MPLibraryFile, n_demos: int) -> Any:
     return human.HumanTask(steps, start=base.start, orientation=base.orientation,
                            demonstrations=n_demos, goal_noise=base.goal_noise,
                            switch_range=base.switch_range, speed=base.speed,
-                           put_back=base.put_back)
+                           put_back=base.put_back, press_at=PRESS_AT)
 
 
 def _activate_again(robot: Any) -> None:
