@@ -123,9 +123,9 @@ class FakeTeach:
 
 def teach_with_human(make_task, *, seed=0, scene="empty", seconds=60.0, hand_keys=False,
                      **human_kw):
-    """The real driver in gravity compensation (lockstep) + the human on the server's world.
-
-    Returns (human, fake teach, server, runner summary)."""
+    """The real driver in gravity compensation (lockstep, in-process ``sim:`` channel: the
+    physics and the human run in the control thread, inside its GET P) + the human on the
+    server's world. Returns (human, fake teach, server, runner summary)."""
     from sim_bus.server import SimServer
     from wamctl.bus import Dispatcher, open_bus
     from wamctl.control import GravityCompensation, LockstepClock, LoopRunner
@@ -134,12 +134,12 @@ def teach_with_human(make_task, *, seed=0, scene="empty", seconds=60.0, hand_key
     from wamctl.dynamics import WamDynamics
     from wamctl.robot import connect
 
-    server = SimServer(f"virtual:human-{next(_channels)}", lockstep=True, seed=seed,
+    server = SimServer(f"sim:human-{next(_channels)}", lockstep=True, seed=seed,
                        scene=scene).start()
     bus = open_bus(server.channel)
     d = Dispatcher(bus)
     try:
-        robot = connect(d, wake_settle=0.05, ft=False)
+        robot = connect(d, wake_settle=0.2, ft=False)  # (wall-clock wake: margin for load)
         if hand_keys:  # HI in simulated time while the arm is IDLE (braked)
             robot.hand.tick = lambda: server.advance(1)
             robot.hand.initialize(timeout=10.0)
@@ -174,6 +174,7 @@ def teach_with_human(make_task, *, seed=0, scene="empty", seconds=60.0, hand_key
         with server.lock:
             human.detach()
         assert server.error is None, server.error
+        assert summary["missed_replies"] == 0
         return human, teach, server, summary
     finally:
         d.close()
@@ -255,10 +256,10 @@ def test_human_is_deterministic_for_a_seed(three_step_run):
         for name in a["goals"]:
             np.testing.assert_array_equal(a["goals"][name], b["goals"][name])
     assert teach.cmds == t2.cmds
-    # the driver's start-up (connect, activation) polls in wall-clock time, so the two runs'
-    # physics differ at the 1e-6 level; the human's decisions above are identical
+    # on the in-process sim: channel the whole run (driver + physics + human) is bitwise
+    # repeatable (on a threaded virtual: bus it differs at the 1e-6 level)
     for x, y in zip(teach.tool_at, t2.tool_at, strict=True):
-        np.testing.assert_allclose(x, y, atol=1e-4)
+        np.testing.assert_array_equal(x, y)
     h3 = VirtualHuman(World("empty"), three_step_task(None), press=lambda c: {"ok": True},
                       seed=4)
     h3._begin_demo(0.0)
