@@ -18,7 +18,7 @@ after every physics step,
   shoulder-wrist line) until a wrist joint hits its stop (J5 at 1.24 rad was measured) and
   the tool can no longer be turned. The elbow hand pushes the elbow along its swivel circle
   only (tangent to it, so it does not fight the tool hand) toward the swivel angle the arm
-  had when the human took hold of it: ``elbow_stiffness`` [N per rad of swivel],
+  had when the human took hold of it (:meth:`attach`): ``elbow_stiffness`` [N/rad of swivel],
   ``elbow_damping`` [N·s/m along the tangent]; ``elbow_stiffness = 0`` turns it off;
 * presses the teach session's keys through ``press(cmd) -> reply`` (the teach socket's
   JSON objects: ``start``, ``mark``, ``hand``, ``stop``).
@@ -26,8 +26,10 @@ after every physics step,
 Force limits like a person's: at most ``max_force`` (40 N) and ``max_torque`` (5 N·m) on the
 tool, ``elbow_max_force`` (10 N) on the elbow. Gains: 4000 N/m and 120 N·s/m (relative to
 the target's velocity), 60 N·m/rad and 2 N·m·s/rad: against the arm's viscous friction in
-gravity compensation (≈ 12 N at 0.2 m/s) the tool tracks its target within ≈ 3 mm (median)
-/ 5 mm (max) and tilts < 0.03 rad in the pick_place task (a softer 1500 N/m lagged 11 mm).
+gravity compensation (≈ 12 N at 0.2 m/s) the tool tracks its target within 1.1 mm (median)
+/ 2.5 mm (max) and tilts < 0.03 rad in the pick_place task (a softer 1500 N/m lagged 11 mm).
+Without the elbow hand J5 drifted to -1.61 rad in a turning task (limit -4.76 .. 1.24;
+with it -0.97).
 
 The human sees the world's ground truth (it *is* the world): the tool pose, the fingers,
 the object. It never imports the driver's control code; it knows nothing of the driver.
