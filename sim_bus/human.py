@@ -430,7 +430,6 @@ class _Segment:
     w_local: np.ndarray  # rotation vector q0 -> q1 in q0's frame
     w_world: tuple[float, float, float]  # the same axis*angle in the world frame
     p1: tuple[float, float, float]
-    elbow: tuple[float, float, float]
 
 
 @dataclass
@@ -536,8 +535,6 @@ class VirtualHuman:
         self._elbow = world.body_id(ELBOW_BODY)
         self._shoulder = world.body_id(SHOULDER_BODY)
         self._wrist = world.body_id(WRIST_BODY)
-        self._Ts = np.eye(4)
-        self._Tw = np.eye(4)
         self.elbow_swivel = None if elbow_swivel is None else float(elbow_swivel)
         # per-step reads/writes go through views of the world's MjData rows (taken once;
         # the public getters cost µs each): positions, orientations, COMs, applied wrenches
@@ -552,7 +549,6 @@ class VirtualHuman:
         self._body = mujoco.mjtObj.mjOBJ_BODY
         self._q_ref = _quat(task.orientation)
         self._T = np.eye(4)
-        self._Te = np.eye(4)
         self._v = np.zeros(6)
         self._ve = np.zeros(6)
         self._w = np.zeros(6)
@@ -713,10 +709,8 @@ class VirtualHuman:
         R0 = np.empty(9)
         mujoco.mju_quat2Mat(R0, q0)
         w_world = R0.reshape(3, 3) @ w_local
-        w.body_pose(self._elbow, out=self._Te)
         self._seg = _Segment(t, T, tuple(p0), tuple(v), tuple(c3), tuple(c4), tuple(c5),
-                             q0, w_local, tuple(w_world), tuple(p1),
-                             tuple(self._Te[:3, 3]))
+                             q0, w_local, tuple(w_world), tuple(p1))
         self._twist_now = twist
         if first:
             self._tp[:] = [float(c) for c in p0]
