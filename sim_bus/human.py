@@ -18,7 +18,7 @@ after every physics step,
   shoulder-wrist line) until a wrist joint hits its stop (J5 at 1.24 rad was measured) and
   the tool can no longer be turned. The elbow hand pushes the elbow along its swivel circle
   only (tangent to it, so it does not fight the tool hand) toward the swivel angle the arm
-  had when the human took hold of it: ``elbow_stiffness`` [N per rad of swivel],
+  had when the human took hold of it (:meth:`attach`): ``elbow_stiffness`` [N/rad of swivel],
   ``elbow_damping`` [N·s/m along the tangent]; ``elbow_stiffness = 0`` turns it off;
 * presses the teach session's keys through ``press(cmd) -> reply`` (the teach socket's
   JSON objects: ``start``, ``mark``, ``hand``, ``stop``).
@@ -26,8 +26,10 @@ after every physics step,
 Force limits like a person's: at most ``max_force`` (40 N) and ``max_torque`` (5 N·m) on the
 tool, ``elbow_max_force`` (10 N) on the elbow. Gains: 4000 N/m and 120 N·s/m (relative to
 the target's velocity), 60 N·m/rad and 2 N·m·s/rad: against the arm's viscous friction in
-gravity compensation (≈ 12 N at 0.2 m/s) the tool tracks its target within ≈ 3 mm (median)
-/ 5 mm (max) and tilts < 0.03 rad in the pick_place task (a softer 1500 N/m lagged 11 mm).
+gravity compensation (≈ 12 N at 0.2 m/s) the tool tracks its target within 1.1 mm (median)
+/ 2.5 mm (max) and tilts < 0.03 rad in the pick_place task (a softer 1500 N/m lagged 11 mm).
+Without the elbow hand J5 drifted to -1.61 rad in a turning task (limit -4.76 .. 1.24;
+with it -0.97).
 
 The human sees the world's ground truth (it *is* the world): the tool pose, the fingers,
 the object. It never imports the driver's control code; it knows nothing of the driver.
@@ -436,7 +438,6 @@ class _Segment:
     w_local: np.ndarray  # rotation vector q0 -> q1 in q0's frame
     w_world: tuple[float, float, float]  # the same axis*angle in the world frame
     p1: tuple[float, float, float]
-    elbow: tuple[float, float, float]
 
 
 @dataclass
@@ -542,8 +543,6 @@ class VirtualHuman:
         self._elbow = world.body_id(ELBOW_BODY)
         self._shoulder = world.body_id(SHOULDER_BODY)
         self._wrist = world.body_id(WRIST_BODY)
-        self._Ts = np.eye(4)
-        self._Tw = np.eye(4)
         self.elbow_swivel = None if elbow_swivel is None else float(elbow_swivel)
         # per-step reads/writes go through views of the world's MjData rows (taken once;
         # the public getters cost µs each): positions, orientations, COMs, applied wrenches
@@ -558,7 +557,6 @@ class VirtualHuman:
         self._body = mujoco.mjtObj.mjOBJ_BODY
         self._q_ref = _quat(task.orientation)
         self._T = np.eye(4)
-        self._Te = np.eye(4)
         self._v = np.zeros(6)
         self._ve = np.zeros(6)
         self._w = np.zeros(6)
@@ -720,10 +718,8 @@ class VirtualHuman:
         R0 = np.empty(9)
         mujoco.mju_quat2Mat(R0, q0)
         w_world = R0.reshape(3, 3) @ w_local
-        w.body_pose(self._elbow, out=self._Te)
         self._seg = _Segment(t, T, tuple(p0), tuple(v), tuple(c3), tuple(c4), tuple(c5),
-                             q0, w_local, tuple(w_world), tuple(p1),
-                             tuple(self._Te[:3, 3]))
+                             q0, w_local, tuple(w_world), tuple(p1))
         self._twist_now = twist
         if first:
             self._tp[:] = [float(c) for c in p0]
