@@ -54,7 +54,7 @@ __all__ = ["DemoOptions", "library_path", "run_demo"]
 
 LIBRARY = "pick_place.toml"
 #: Seconds between the human's MP key and hand key (two key presses, one after the other).
-HAND_DELAY = 0.4
+HAND_DELAY = 0.8
 #: The human presses the key of the next MP as the tool arrives (this fraction of the way's
 #: time), not after a still pause at the goal.
 PRESS_AT = 0.85

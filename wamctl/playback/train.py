@@ -32,7 +32,7 @@ GRAPHS = ("global", "local", "full")
 #: Smallest standard deviation of a task dimension in an MP's goal-distance Σ, per space: what
 #: the playback controllers can hold (≈ 1 cm; ≈ 0.06 rad of orientation in quaternion
 #: components; 0.1 rad of a finger). See ``learning.Skill(sigma_floor=...)``.
-SIGMA_FLOOR = {"tool_position": 0.01, "tool_orientation": 0.03, "hand": 0.1}
+SIGMA_FLOOR = {"tool_position": 0.03, "tool_orientation": 0.03, "hand": 0.1}
 CLASSIFIERS = ("svm", "lr", "klr", "ivm", "gmm")
 
 
