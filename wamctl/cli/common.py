@@ -539,12 +539,15 @@ def _on_signal(signum: int, frame: Any) -> None:
 @contextmanager
 def handle_signals() -> Iterator[None]:
     """SIGINT and SIGTERM raise ``KeyboardInterrupt`` in the main thread (once; a second
-    signal while the command cleans up is ignored). Elsewhere than the main thread: no-op."""
+    signal while the command cleans up is ignored). A signal the process was started with
+    ignored stays ignored. Elsewhere than the main thread: no-op."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
     old = {}
     for s in (signal.SIGINT, signal.SIGTERM):
+        if signal.getsignal(s) is signal.SIG_IGN:
+            continue  # started with the signal ignored (nohup, a background job): keep it so
         try:
             old[s] = signal.signal(s, _on_signal)
         except (ValueError, OSError):  # pragma: no cover - not the main interpreter

@@ -10,21 +10,42 @@ tree is a bug and keeps its traceback.
 
 from __future__ import annotations
 
-import argparse
-import importlib
-import logging
+import signal
 import sys
-from collections.abc import Sequence
 
-from wamctl.cli.common import (
-    EXIT_INTERRUPTED,
-    EXIT_PIPE,
-    EXIT_USAGE,
-    WamArgumentParser,
-    _silence_stdout,
-    handle_signals,
-    run_command,
-)
+
+def _early_signal(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt(signal.Signals(signum).name)
+
+
+# Run as the program (console script or ``python -m wamctl``): SIGTERM during the imports
+# below must not kill the process silently, nor Ctrl-C print a traceback; both become
+# KeyboardInterrupt, caught here (main() installs the real handlers). Imported as a library
+# (tests), the process's handlers are left alone.
+if sys.argv and sys.argv[0].replace("\\", "/").rsplit("/", 1)[-1] in ("wamctl", "__main__.py"):
+    try:
+        signal.signal(signal.SIGTERM, _early_signal)
+    except ValueError:  # not the main thread
+        pass
+
+try:
+    import argparse
+    import importlib
+    import logging
+    from collections.abc import Sequence
+
+    from wamctl.cli.common import (
+        EXIT_INTERRUPTED,
+        EXIT_PIPE,
+        EXIT_USAGE,
+        WamArgumentParser,
+        _silence_stdout,
+        handle_signals,
+        run_command,
+    )
+except KeyboardInterrupt as _exc:
+    sys.stderr.write(f"wamctl: interrupted by {_exc or 'SIGINT'} during start-up; nothing was sent\n")
+    sys.exit(130)
 
 #: Subcommand modules, in the order ``--help`` lists them. Modules that are not there yet are
 #: skipped, so the CLI grows with the project.
@@ -84,8 +105,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                 parser.print_help()
                 return 1
             return run_command(args)
-        except KeyboardInterrupt:  # during start-up (imports) or after the command
-            sys.stderr.write("wamctl: interrupted; no torque was commanded\n")
+        except KeyboardInterrupt as exc:  # while the commands are imported
+            name = str(exc) if str(exc) in ("SIGINT", "SIGTERM") else "SIGINT"
+            sys.stderr.write(f"wamctl: interrupted by {name} during start-up; nothing was sent\n")
             return EXIT_INTERRUPTED
         except BrokenPipeError:
             _silence_stdout()
