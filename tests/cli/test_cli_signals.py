@@ -53,6 +53,19 @@ def test_signal_during_gravity_comp_stops_the_arm_and_summarises(sig):
     assert f"interrupted by {sig.name}" in final and "arm stopped" in final
 
 
+def test_sigterm_during_a_hand_move_idles_the_hand():
+    proc = _spawn("hand", "init", "--timeout", "600", *SIM)
+    try:
+        _wait_for_line(proc, "init running")
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=30)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130 and "Traceback" not in err
+    final = [ln for ln in err.splitlines() if ln.strip()][-1]
+    assert "interrupted by SIGTERM" in final and "hand stopped: MODE IDLE" in final
+
+
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_signal_during_start_up(sig):
     proc = _spawn("monitor", "--count", "100000", *SIM)

@@ -93,6 +93,12 @@ def run(args: argparse.Namespace) -> int:
             check_hand_counts(args.counts, hand.counts_per_rad)
         session.guard(hand)
         wait = not args.no_wait
+        if wait and args.action != "state":
+            import sys
+
+            sys.stderr.write(f"wamctl hand: {args.action} running, waiting up to {args.timeout:g} s "
+                             "(Ctrl-C or SIGTERM stops the hand)\n")
+            sys.stderr.flush()
         t0 = time.monotonic()
         if args.action == "init":
             hand.initialize(timeout=args.timeout)
