@@ -111,6 +111,7 @@ __all__ = [
     "float_in",
     "handle_signals",
     "int_in",
+    "note_interrupt",
     "port_arg",
     "progress",
     "puck_id",
