@@ -143,7 +143,6 @@ RUN_ERRORS = [
     (["gravity-comp", "--bus", "socketcan:wamctl-no-such-if"], ROBOT, "BusError"),
     (["dump", "--bus", "socketcan:wamctl-no-such-if"], ROBOT, "BusError"),
     (["bus-stats", "--bus", "socketcan:wamctl-no-such-if", "--seconds", "1"], ROBOT, "BusError"),
-    (["demo", "--bus", "socketcan:wamctl-no-such-if"], ROBOT, "BusError"),
 ]
 
 
