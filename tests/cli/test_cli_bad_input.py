@@ -138,6 +138,8 @@ RUN_ERRORS = [
     (["safety", "--bus", "virtual:nobody-{pid}", "--timeout", "0.01"], ROBOT, "does not answer"),
     (["monitor", "--count", "1", "--bus", "socketcan:wamctl-no-such-if"], ROBOT, "BusError"),
     (["discover", "--bus", "socketcan:wamctl-no-such-if"], ROBOT, "BusError"),
+    (["monitor", "--count", "1", "--bus", "remote:ws://127.0.0.1:1/"], ROBOT, "refused"),
+    (["props", "list", "1", "--bus", "remote:ws://127.0.0.1:1/"], ROBOT, "refused"),
     (["hand", "state", "--bus", "socketcan:wamctl-no-such-if"], ROBOT, "BusError"),
     (["zero", "--yes", "--bus", "socketcan:wamctl-no-such-if"], ROBOT, "BusError"),
     (["gravity-comp", "--bus", "socketcan:wamctl-no-such-if"], ROBOT, "BusError"),
