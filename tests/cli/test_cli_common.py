@@ -78,6 +78,13 @@ def test_nothing_guarded_says_no_torque(capsys):
     assert "no torque was commanded" in capsys.readouterr().err
 
 
+def test_json_output_is_valid_json_with_missing_readings(capsys):
+    import json
+
+    C.emit(argparse.Namespace(json=True), {"q": np.array([1.0, np.nan]), "t": float("inf"), "n": 1})
+    assert json.loads(capsys.readouterr().out) == {"q": [1.0, None], "t": None, "n": 1}
+
+
 def test_validators():
     assert C.finite_float("1.5") == 1.5
     for bad in ("nan", "inf", "-inf", "x", ""):

@@ -811,7 +811,11 @@ def emit(args: argparse.Namespace, payload: dict[str, Any], text: str | None = N
     after the session stopped what it guards.
     """
     if getattr(args, "json", False):
-        sys.stdout.write(json.dumps(payload, default=_jsonable, allow_nan=True) + "\n")
+        try:
+            line = json.dumps(payload, default=_jsonable, allow_nan=False)
+        except ValueError:  # NaN or infinity (a reading that did not arrive): null, valid JSON
+            line = json.dumps(_finite(payload), default=_jsonable, allow_nan=False)
+        sys.stdout.write(line + "\n")
     else:
         sys.stdout.write((text if text is not None else _plain(payload)) + "\n")
     sys.stdout.flush()
@@ -856,6 +860,19 @@ class _NoProgress:
 
     def close(self) -> None:
         pass
+
+
+def _finite(obj: Any) -> Any:
+    """``obj`` with every non-finite float (also inside arrays) replaced by ``None``."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    if hasattr(obj, "tolist"):
+        return _finite(obj.tolist())
+    return obj
 
 
 def _jsonable(obj: Any) -> Any:
