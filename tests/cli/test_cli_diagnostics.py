@@ -217,3 +217,12 @@ def test_props_dump_leaves_nothing_on_a_failed_run(cli, tmp_path):
             "--timeout", "0.01")
     assert r.code == 3 and out.read_text() == "keep me\n"
     assert not [p for p in os.listdir(tmp_path) if p.startswith(".")]
+
+
+def test_safety_explains_an_estop(cli, sim_channel):
+    channel, server = sim_channel
+    server.pendant.press("estop")
+    r = cli("safety", "--bus", f"virtual:{channel}", "--json")
+    (obj,) = r.json_lines()
+    assert r.code == 0 and obj["mode"] == "ESTOP" and obj["pendant"]["display"] == "E"
+    assert "E-stop" in obj["reason"]

@@ -61,6 +61,12 @@ def read_safety(safety: SafetyModule, timeout: float = 0.05) -> dict:
     except WamError as exc:  # a PEN that is not one-hot is worth showing, not fatal
         out["pendant"] = {"invalid": str(exc)}
         out["faults"], out["warnings"] = [], []
+    out["reason"] = None
+    if mode.name == "ESTOP" or out["faults"]:
+        from wamctl.devices.safety import describe_fault
+
+        pen = None if "invalid" in out["pendant"] else safety.pendant_state()
+        out["reason"] = describe_fault(int(mode), pen, lim.raw).reason
     return out
 
 
@@ -76,6 +82,7 @@ def _text(r: dict) -> str:
             f"torque warn/fault {lim['torque_warning_nm']:.2f}/{lim['torque_fault_nm']:.2f} N·m "
             f"(TL1 {lim['raw']['TL1']}, TL2 {lim['raw']['TL2']})\n  pendant: {pend}"
             + (f"\n  FAULTS: {', '.join(r['faults'])}" if r["faults"] else "")
+            + (f"\n  reason: {r['reason']}" if r["reason"] else "")
             + (f"\n  warnings: {', '.join(r['warnings'])}" if r["warnings"] else ""))
 
 
