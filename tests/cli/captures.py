@@ -31,7 +31,8 @@ def record_session(path: str, *, ticks: int = 50, error_frames: int = 0) -> int:
     bus = open_bus(f"virtual:{channel}")
     d = Dispatcher(bus)
     try:
-        robot = connect(d, hand=False, ft=False, wake_settle=0.08)
+        # a virtual channel answers from the server's thread: a wide probe window under load
+        robot = connect(d, hand=False, ft=False, wake_settle=0.08, probe_window=0.2)
         for _ in range(ticks):
             robot.wam.update(timeout=0.05)
             robot.wam.zero_torques()
