@@ -27,7 +27,6 @@ def record_session(path: str, *, ticks: int = 50, error_frames: int = 0) -> int:
     server.start()
     tap = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
     logger = can.Logger(path)
-    notifier = can.Notifier(tap, [logger])
     bus = open_bus(f"virtual:{channel}")
     d = Dispatcher(bus)
     try:
@@ -43,10 +42,10 @@ def record_session(path: str, *, ticks: int = 50, error_frames: int = 0) -> int:
     finally:
         d.close()
         close_bus(bus)
-        import time
-
-        time.sleep(0.1)
-        notifier.stop()  # stops (and closes) the logger too
-        tap.shutdown()
         server.stop()
+        # the tap's queue holds every frame of the session: log them all, in order
+        while (msg := tap.recv(0.2)) is not None:
+            logger(msg)
+        logger.stop()
+        tap.shutdown()
     return sum(1 for _ in can.LogReader(path))

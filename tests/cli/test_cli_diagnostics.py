@@ -21,8 +21,9 @@ def test_dump_reads_every_capture_format(cli, captures, suffix):
     r = cli("dump", "--file", captures[suffix], "--json")
     assert r.code == 0, r.err
     rows = r.json_lines()
-    n_frames = len(captures["frames"])
-    assert len(rows) >= n_frames
+    path = captures[suffix]
+    n_frames = len(captures["frames"]) if suffix == ".mcap" else sum(1 for _ in can.LogReader(path))
+    assert len(rows) == n_frames > 500
     kinds = {row["kind"] for row in rows}
     assert {"get", "set", "reply", "position", "torques"} <= kinds
     # the first frame of the session: the driver asks the safety puck for STAT, by name
