@@ -42,9 +42,11 @@ def real_capture(tmp_path_factory):
                                   env=_env(), cwd=ROOT)
         time.sleep(2.0)  # the logger connects
         spec = f"remote:{url}"
-        assert _wamctl("discover", "--bus", spec, "--wake-settle", "0.1").returncode == 0
+        # probe windows of 0.2 s: a websocket on a loaded machine is slower than a CAN bus
+        r = _wamctl("discover", "--bus", spec, "--wake-settle", "0.1", "--window", "0.2")
+        assert r.returncode == 0, r.stderr
         r = _wamctl("monitor", "--count", "25", "--bus", spec, "--wake-settle", "0.1", "--json",
-                    "--summary")
+                    "--summary", "--window", "0.2")
         assert r.returncode == 0, r.stderr
         time.sleep(0.5)
         logger.send_signal(signal.SIGINT)  # can.logger writes its file on SIGINT

@@ -53,6 +53,9 @@ def register(subparsers) -> None:
                    help="samples per second (default 50)")
     p.add_argument("--summary", action="store_true", help="with --json: one summary object at the end")
     p.add_argument("--no-torque", action="store_true", help="skip the GET T of each sample")
+    p.add_argument("--window", type=float_in(0, 10, low_open=True, name="seconds"), default=None,
+                   metavar="S", help="seconds each discovery probe waits for a reply (default "
+                                     "0.01; more for a slow transport)")
     add_wake_argument(p)
     add_bus_arguments(p)
     p.set_defaults(func=run)
@@ -74,8 +77,9 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigurationError(f"--rate must be positive, got {args.rate}")
     period = 1.0 / args.rate
     with bus_session(args) as session:
+        extra = {} if args.window is None else {"probe_window": args.window}
         robot = connect(session.dispatcher, zero=False, hand=False, ft=False, load_default_limits=False,
-                        poll_safety=True, wake_settle=wake_settle(args, session))
+                        poll_safety=True, wake_settle=wake_settle(args, session), **extra)
         wam = robot.wam
         if wam is None:
             raise DiscoveryError("no arm on the bus")
