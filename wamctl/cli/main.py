@@ -22,7 +22,8 @@ def _early_signal(signum: int, frame: object) -> None:
 # below must not kill the process silently, nor Ctrl-C print a traceback; both become
 # KeyboardInterrupt, caught here (main() installs the real handlers). Imported as a library
 # (tests), the process's handlers are left alone.
-if sys.argv and sys.argv[0].replace("\\", "/").rsplit("/", 1)[-1] in ("wamctl", "__main__.py"):
+_argv0 = sys.argv[0].replace("\\", "/") if sys.argv else ""
+if _argv0.rsplit("/", 1)[-1] == "wamctl" or _argv0.endswith("wamctl/__main__.py"):
     try:
         signal.signal(signal.SIGTERM, _early_signal)
     except ValueError:  # not the main thread
