@@ -16,7 +16,7 @@ Live: ``--seconds`` or ``--count`` end the dump, else it runs until Ctrl-C (exit
 is sent on the bus. ``--id 0x404 --id 0x466``: only those CAN ids; ``--puck 3``: only frames
 from or to node 3. JSON line fields: ``t``, ``id`` (hex), ``data`` (hex), ``kind``, ``src``,
 ``src_name``, ``dst``, ``dst_name``, ``to_group``, ``prop``, ``value``, ``meaning``, ``dir``,
-``note``.
+``note``. Exit code 1 when no frame was read.
 """
 
 from __future__ import annotations
