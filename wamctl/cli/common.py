@@ -538,10 +538,14 @@ def _on_signal(signum: int, frame: Any) -> None:
 
 
 @contextmanager
-def handle_signals() -> Iterator[None]:
+def handle_signals(*, exiting: bool = False) -> Iterator[None]:
     """SIGINT and SIGTERM raise ``KeyboardInterrupt`` in the main thread (once; a second
     signal while the command cleans up is ignored). A signal the process was started with
-    ignored stays ignored. Elsewhere than the main thread: no-op."""
+    ignored stays ignored. Elsewhere than the main thread: no-op.
+
+    On the way out the previous handlers come back; with ``exiting=True`` (the process ends
+    after the block) the signals are ignored instead, so a late one cannot interrupt the
+    interpreter's own shut-down with a traceback."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
@@ -557,7 +561,7 @@ def handle_signals() -> Iterator[None]:
         yield
     finally:
         for s, h in old.items():
-            signal.signal(s, h)
+            signal.signal(s, signal.SIG_IGN if exiting else h)
 
 
 def _stop_note() -> str:

@@ -23,7 +23,8 @@ def _early_signal(signum: int, frame: object) -> None:
 # KeyboardInterrupt, caught here (main() installs the real handlers). Imported as a library
 # (tests), the process's handlers are left alone.
 _argv0 = sys.argv[0].replace("\\", "/") if sys.argv else ""
-if _argv0.rsplit("/", 1)[-1] == "wamctl" or _argv0.endswith("wamctl/__main__.py"):
+_AS_PROGRAM = _argv0.rsplit("/", 1)[-1] == "wamctl" or _argv0.endswith("wamctl/__main__.py")
+if _AS_PROGRAM:
     try:
         signal.signal(signal.SIGTERM, _early_signal)
     except ValueError:  # not the main thread
@@ -94,7 +95,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Parse ``argv`` and run the command; returns the exit code (never raises SystemExit)."""
     # the driver's warnings (a puck that did not confirm IDLE, ...) as one readable line each
     logging.basicConfig(level=logging.WARNING, format="wamctl: %(levelname)s: %(message)s")
-    with handle_signals():
+    with handle_signals(exiting=_AS_PROGRAM):
         try:
             parser = build_parser()
             WamArgumentParser.json_errors = "--json" in (sys.argv[1:] if argv is None else list(argv))
