@@ -21,8 +21,9 @@ def test_dump_reads_every_capture_format(cli, captures, suffix):
     r = cli("dump", "--file", captures[suffix], "--json")
     assert r.code == 0, r.err
     rows = r.json_lines()
-    n_frames = len(captures["frames"])
-    assert len(rows) >= n_frames
+    path = captures[suffix]
+    n_frames = len(captures["frames"]) if suffix == ".mcap" else sum(1 for _ in can.LogReader(path))
+    assert len(rows) == n_frames > 500
     kinds = {row["kind"] for row in rows}
     assert {"get", "set", "reply", "position", "torques"} <= kinds
     # the first frame of the session: the driver asks the safety puck for STAT, by name
@@ -217,3 +218,12 @@ def test_props_dump_leaves_nothing_on_a_failed_run(cli, tmp_path):
             "--timeout", "0.01")
     assert r.code == 3 and out.read_text() == "keep me\n"
     assert not [p for p in os.listdir(tmp_path) if p.startswith(".")]
+
+
+def test_safety_explains_an_estop(cli, sim_channel):
+    channel, server = sim_channel
+    server.pendant.press("estop")
+    r = cli("safety", "--bus", f"virtual:{channel}", "--json")
+    (obj,) = r.json_lines()
+    assert r.code == 0 and obj["mode"] == "ESTOP" and obj["pendant"]["display"] == "E"
+    assert "E-stop" in obj["reason"]

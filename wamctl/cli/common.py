@@ -111,6 +111,7 @@ __all__ = [
     "float_in",
     "handle_signals",
     "int_in",
+    "note_interrupt",
     "port_arg",
     "progress",
     "puck_id",
@@ -537,14 +538,21 @@ def _on_signal(signum: int, frame: Any) -> None:
 
 
 @contextmanager
-def handle_signals() -> Iterator[None]:
+def handle_signals(*, exiting: bool = False) -> Iterator[None]:
     """SIGINT and SIGTERM raise ``KeyboardInterrupt`` in the main thread (once; a second
-    signal while the command cleans up is ignored). Elsewhere than the main thread: no-op."""
+    signal while the command cleans up is ignored). A signal the process was started with
+    ignored stays ignored. Elsewhere than the main thread: no-op.
+
+    On the way out the previous handlers come back; with ``exiting=True`` (the process ends
+    after the block) the signals are ignored instead, so a late one cannot interrupt the
+    interpreter's own shut-down with a traceback."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
     old = {}
     for s in (signal.SIGINT, signal.SIGTERM):
+        if signal.getsignal(s) is signal.SIG_IGN:
+            continue  # started with the signal ignored (nohup, a background job): keep it so
         try:
             old[s] = signal.signal(s, _on_signal)
         except (ValueError, OSError):  # pragma: no cover - not the main interpreter
@@ -553,7 +561,7 @@ def handle_signals() -> Iterator[None]:
         yield
     finally:
         for s, h in old.items():
-            signal.signal(s, h)
+            signal.signal(s, signal.SIG_IGN if exiting else h)
 
 
 def _stop_note() -> str:
@@ -807,7 +815,11 @@ def emit(args: argparse.Namespace, payload: dict[str, Any], text: str | None = N
     after the session stopped what it guards.
     """
     if getattr(args, "json", False):
-        sys.stdout.write(json.dumps(payload, default=_jsonable, allow_nan=True) + "\n")
+        try:
+            line = json.dumps(payload, default=_jsonable, allow_nan=False)
+        except ValueError:  # NaN or infinity (a reading that did not arrive): null, valid JSON
+            line = json.dumps(_finite(payload), default=_jsonable, allow_nan=False)
+        sys.stdout.write(line + "\n")
     else:
         sys.stdout.write((text if text is not None else _plain(payload)) + "\n")
     sys.stdout.flush()
@@ -852,6 +864,19 @@ class _NoProgress:
 
     def close(self) -> None:
         pass
+
+
+def _finite(obj: Any) -> Any:
+    """``obj`` with every non-finite float (also inside arrays) replaced by ``None``."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    if hasattr(obj, "tolist"):
+        return _finite(obj.tolist())
+    return obj
 
 
 def _jsonable(obj: Any) -> Any:
