@@ -20,14 +20,19 @@ __all__ = ["ArmContext", "add_loop_arguments", "bring_up"]
 
 def add_loop_arguments(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("control loop")
-    g.add_argument("--rate", type=float, default=500.0, metavar="HZ",
+    from wamctl.cli import common as C
+
+    g.add_argument("--rate", type=C.float_in(0, 1000, low_open=True, name="rate"), default=500.0,
+                   metavar="HZ",
                    help="control rate (default 500)")
-    g.add_argument("--spin-us", type=float, default=350.0, metavar="US",
+    g.add_argument("--spin-us", type=C.float_in(0, 1e5, name="spin-us"), default=350.0,
+                   metavar="US",
                    help="real time: spin before each deadline (default 350; 0 = sleep only)")
     g.add_argument("--sched-fifo", action="store_true", help="ask for SCHED_FIFO for the loop")
     g.add_argument("--cpu", type=int, default=None, metavar="N",
                    help="pin the control thread to CPU N")
-    g.add_argument("--activate-timeout", type=float, default=60.0, metavar="S",
+    g.add_argument("--activate-timeout", type=C.seconds_arg(allow_zero=False), default=60.0,
+                   metavar="S",
                    help="stop if the arm is not activated (Shift+Activate) within S control "
                         "seconds (default 60)")
     g.add_argument("--no-hand-init", action="store_true",
@@ -76,13 +81,17 @@ def bring_up(args: argparse.Namespace, session: Any, period: float) -> ArmContex
     from wamctl.dynamics import WamDynamics
     from wamctl.robot.connect import connect
 
+    from wamctl.cli import common as C
+    from wamctl.errors import DiscoveryError
+
+    C.check_not_active(session.dispatcher, command=f"wamctl {getattr(args, 'command', '')}")
     robot = connect(session.dispatcher, hand=not getattr(args, "no_hand", False), ft=False,
                     wake_settle=wake_settle(args, session))
     if hasattr(session, "guard"):
         session.guard(robot)  # safe stop on any abnormal exit, said in the final line
     wam = robot.wam
     if wam is None:
-        raise ConfigurationError("no arm on the bus")
+        raise DiscoveryError("no arm on the bus")
     if wam.n_dof != 7:
         raise ConfigurationError(f"this command needs the 7-DOF WAM; this is a {robot.kind}")
     dyn = WamDynamics(hand=robot.hand is not None)

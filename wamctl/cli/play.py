@@ -2,7 +2,8 @@
 
     wamctl play SKILL.npz [--socket PATH] [--wait-start] [bus arguments]
 
-The arm is woken and held; the skill starts at once (or on ``{"cmd": "start"}`` with
+The arm is woken, moved in joint space to where the demonstrations began (``--here``: not),
+and the skill starts at once (or on ``{"cmd": "start"}`` with
 ``--wait-start``) and each MP moves the spaces its library entry owns — tool position and
 orientation by an attractor, the hand command on activation, constant force terms. It ends
 when the skill's last MP has been active ``--final-hold`` seconds (or after ``--seconds``),
@@ -36,6 +37,9 @@ def register(subparsers) -> None:
     p.add_argument("--final-hold", type=float, default=2.0, metavar="S",
                    help="seconds on the last MP before the skill is done (default 2)")
     p.add_argument("--stay", action="store_true", help="keep holding after the skill is done")
+    p.add_argument("--here", action="store_true",
+                   help="start from where the arm is (default: first move, in joint space, to "
+                        "where the demonstrations began)")
     add_loop_arguments(p)
     add_wake_argument(p)
     add_bus_arguments(p)
@@ -44,7 +48,7 @@ def register(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from wamctl.playback.mode import PlayMode
-    from wamctl.playback.train import load_trained_skill
+    from wamctl.playback.train import load_trained_skill, start_pose
     from wamctl.session.hand_init import HandInitMode
     from wamctl.session.modes import ModeSwitch
     from wamctl.session.runner import Session
@@ -69,8 +73,18 @@ def run(args: argparse.Namespace) -> int:
                         quit_when_done=not args.stay, max_seconds=args.seconds,
                         stats=lambda: _stats(holder))
         switch = ModeSwitch(play)
+        first = play
+        start = None if args.here else start_pose(skill)
+        if start is not None:
+            from wamctl.dynamics.ik import tool_ik
+            from wamctl.playback.mode import JointMoveMode
+
+            q_start = tool_ik(ctx.dynamics, start[0], start[1])
+            first = JointMoveMode(ctx.dynamics, switch, play, q_start, hand=ctx.hand,
+                                  hand_action="open" if ctx.hand is not None else None)
+            switch.mode = first
         if ctx.hand is not None and not args.no_hand_init:
-            switch.mode = HandInitMode(ctx.dynamics, ctx.hand, switch, play)
+            switch.mode = HandInitMode(ctx.dynamics, ctx.hand, switch, first)
         session = Session(ctx.wam, switch, ctx.clock, period=period, socket_path=args.socket,
                           activate_timeout=args.activate_timeout)
         holder["runner"] = session.runner

@@ -134,6 +134,7 @@ def train_skill(demos: Sequence[Any], library: MPLibraryFile, *, graph: str = "g
 
     skill = fit(demos)
     report: dict[str, Any] = {
+        "start": _start_pose(demos),
         "demonstrations": [d.name for d in demos],
         "samples": int(sum(len(d) for d in demos)),
         "graph_kind": graph, "classifier": classifier, "seed": seed,
@@ -157,6 +158,36 @@ def train_skill(demos: Sequence[Any], library: MPLibraryFile, *, graph: str = "g
     else:
         report["loo"] = None
     return skill, report
+
+
+def _start_pose(demos: list[Any]) -> dict[str, Any] | None:
+    """Where the demonstrations began: mean first tool position, and the first orientation
+    (quaternions averaged in one hemisphere and normalised)."""
+    try:
+        p = np.mean([d.channel("tool_position")[0] for d in demos], axis=0)
+    except Exception:  # a skill without tool positions: no start pose
+        return None
+    out: dict[str, Any] = {"position": [float(v) for v in p]}
+    try:
+        q = np.mean([d.channel("tool_orientation")[0] for d in demos], axis=0)
+        out["quaternion"] = [float(v) for v in q / np.linalg.norm(q)]
+    except Exception:
+        pass
+    return out
+
+
+def start_pose(skill: Any) -> tuple[np.ndarray, np.ndarray | None] | None:
+    """The start pose stored by :func:`save_trained_skill`: position (3,) and orientation
+    (3, 3) or None; None for a skill without one."""
+    from wamctl.dynamics.rotations import matrix_from_quaternion
+
+    meta = getattr(skill, "metadata_", None) or {}
+    st = (meta.get("training") or {}).get("start")
+    if not st:
+        return None
+    q = st.get("quaternion")
+    return (np.asarray(st["position"], dtype=float),
+            None if q is None else matrix_from_quaternion(np.asarray(q, dtype=float)))
 
 
 def _goal_report(skill: Any, demos: list[Any], lib: Any) -> dict[str, Any]:
