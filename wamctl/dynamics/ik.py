@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from wamctl.control.blocks import rotation_vector
+from wamctl.dynamics.rotations import rotation_vector
 from wamctl.errors import ConfigurationError
 
 __all__ = ["READY_POSE", "tool_ik"]

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["matrix_from_quaternion", "quaternion_from_matrix", "same_hemisphere"]
+__all__ = ["matrix_from_quaternion", "quaternion_from_matrix", "rotation_vector", "same_hemisphere"]
 
 
 def quaternion_from_matrix(R: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
@@ -64,3 +64,22 @@ def same_hemisphere(q: np.ndarray, reference: np.ndarray) -> np.ndarray:
     if float(np.dot(q, reference)) < 0.0:
         np.negative(q, out=q)
     return q
+
+
+def rotation_vector(R: np.ndarray) -> np.ndarray:
+    """Rotation vector (axis × angle, rad), shape (3,), of a rotation matrix, shape (3, 3)."""
+    c = 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)
+    c = min(1.0, max(-1.0, c))
+    angle = float(np.arccos(c))
+    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    if angle < 1e-7:
+        return 0.5 * w
+    if angle > np.pi - 1e-4:
+        # near π: axis from the diagonal of (R + I) / 2 = a aᵀ
+        B = 0.5 * (R + np.eye(3))
+        k = int(np.argmax(np.diag(B)))
+        axis = B[:, k] / np.sqrt(max(B[k, k], 1e-12))
+        if np.dot(axis, w) < 0:
+            axis = -axis
+        return axis * angle
+    return w * (angle / (2.0 * np.sin(angle)))

@@ -26,8 +26,8 @@ from typing import Any
 
 import numpy as np
 
-from wamctl.control.blocks import rotation_vector
 from wamctl.control.state import ControlState
+from wamctl.dynamics.rotations import rotation_vector
 
 __all__ = ["MPController"]
 
