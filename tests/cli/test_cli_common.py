@@ -145,7 +145,24 @@ def test_check_port_free():
 
 
 def test_monitor_velocities_use_simulated_time_in_lockstep(cli):
-    r = cli("monitor", "--count", "40", "--json", *SIM)
+    from wamctl.simulation import SimServer
+
+    channel = f"cli-monitor-{os.getpid()}"
+    server = SimServer(f"virtual:{channel}", lockstep=True, seed=0, hand=False)
+    server.start()
+    try:
+        # the unpowered arm rests until first driven: the test moves its joints itself, along
+        # a ramp in simulated time (a step hook of the world), so the encoders change each tick
+        world = server.world
+        q0 = world.arm_joint_positions().copy()
+
+        def ramp(w):
+            w.set_arm_joint_positions(q0 + 0.2 * w.time)
+
+        world.add_step_hook(ramp)
+        r = cli("monitor", "--count", "40", "--json", "--bus", f"virtual:{channel}")
+    finally:
+        server.stop()
     assert r.code == 0, r.err
     samples = r.json_lines()
     q = np.array([s["q"] for s in samples])
@@ -153,7 +170,7 @@ def test_monitor_velocities_use_simulated_time_in_lockstep(cli):
     t = np.array([s["t"] for s in samples])
     np.testing.assert_allclose(np.diff(t), 0.002, atol=1e-9)
     moving = np.abs(np.diff(q, axis=0)).max() > 0
-    assert moving, "the unzeroed arm settles in IDLE: some joint must move"
+    assert moving, "the pushed arm must move"
     np.testing.assert_allclose(dq[1:], np.diff(q, axis=0) / 0.002, rtol=1e-6, atol=1e-9)
 
 

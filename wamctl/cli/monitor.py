@@ -39,6 +39,10 @@ from wamctl.puck.ids import Group
 from wamctl.puck.properties import SafetyMode
 from wamctl.robot.connect import connect
 
+#: Simulated seconds per GET P of a lockstep simulator in another process (its default
+#: control period; ``wamctl sim status`` shows the one it runs).
+LOCKSTEP_PERIOD = 0.002
+
 __all__ = ["register", "run"]
 
 
@@ -94,8 +98,15 @@ def run(args: argparse.Namespace) -> int:
         q_max = np.full(wam.n_dof, -np.inf)
         missing = 0
         n = 0
-        # lockstep: one sample = one GET P = one control period of simulated time
+        # lockstep: one sample = one GET P = one control period of simulated time; a simulator
+        # in another process says its clock through the protocol (wamctl.puck.sim_clock)
         sim_period = session.server.control_period if session.lockstep else None
+        if sim_period is None and session.server is None:
+            from wamctl.puck.sim_clock import peer_clock
+
+            if peer_clock(lambda name: robot.safety.puck.get(name, timeout=0.05,
+                                                            retries=1)) == "lockstep":
+                sim_period = LOCKSTEP_PERIOD
         t0 = time.monotonic()
         next_t = t0
         summary = args.json and args.summary
