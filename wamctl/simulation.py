@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["RemoteBridge", "SimServer", "scene_names", "sim_module"]
+__all__ = ["TRACKED", "RemoteBridge", "SimServer", "scene_names", "sim_module", "sim_tracker"]
 
 
 def sim_module(name: str) -> Any:
@@ -34,3 +34,41 @@ def scene_names() -> list[str]:
     from sim_bus.physics import scenes
 
     return sorted(getattr(scenes, "SCENES", {}) or [])
+
+
+#: Name of the simulator's tracked object in observation channels (``object:tracked``).
+TRACKED = "tracked"
+
+
+def sim_tracker(server: Any) -> Any:
+    """A tracker for the teach and play modes: the scene's noisy magnetic tracker.
+
+    Returns ``tracker() -> {"tracked": array (7,)}`` (position, quaternion x y z w, world
+    frame), a channel fed from outside the control loop as on the robot. Only for the
+    in-process lockstep simulator: there the world is stepped in the control thread, so the
+    read is on the thread that owns it (a real-time world belongs to its physics thread).
+
+    Raises
+    ------
+    ConfigurationError
+        No in-process lockstep simulator, or its scene has no tracker.
+    """
+    import numpy as np
+
+    from wamctl.dynamics.rotations import quaternion_from_matrix
+    from wamctl.errors import ConfigurationError
+
+    if server is None or not getattr(server, "lockstep", False):
+        raise ConfigurationError("--tracker sim needs the in-process lockstep simulator "
+                                 "(--sim --lockstep)")
+    world = server.world
+    world.tracker_pose()  # raises ConfigurationError for a scene without a tracker
+    pose = np.zeros(7)
+
+    def tracker() -> dict[str, Any]:
+        T = world.tracker_pose()
+        pose[:3] = T[:3, 3]
+        quaternion_from_matrix(T[:3, :3], out=pose[3:])
+        return {TRACKED: pose}
+
+    return tracker

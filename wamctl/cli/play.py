@@ -40,6 +40,9 @@ def register(subparsers) -> None:
     p.add_argument("--here", action="store_true",
                    help="start from where the arm is (default: first move, in joint space, to "
                         "where the demonstrations began)")
+    p.add_argument("--tracker", choices=("sim",), default=None,
+                   help="object poses for the object:tracked channel: 'sim' = the simulated "
+                        "scene's magnetic tracker (with --sim --lockstep)")
     add_loop_arguments(p)
     add_wake_argument(p)
     add_bus_arguments(p)
@@ -68,7 +71,12 @@ def run(args: argparse.Namespace) -> int:
     with bus_session(args) as bus:
         ctx = bring_up(args, bus, period)
         holder: dict = {}
-        play = PlayMode(skill, ctx.dynamics, library=library, hand=ctx.hand,
+        tracker = None
+        if args.tracker == "sim":
+            from wamctl.simulation import sim_tracker
+
+            tracker = sim_tracker(bus.server)
+        play = PlayMode(skill, ctx.dynamics, library=library, hand=ctx.hand, tracker=tracker,
                         autostart=not args.wait_start, final_hold=args.final_hold,
                         quit_when_done=not args.stay, max_seconds=args.seconds,
                         stats=lambda: _stats(holder))

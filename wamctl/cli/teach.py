@@ -39,6 +39,9 @@ def register(subparsers) -> None:
     p.add_argument("--socket", default=None, metavar="PATH", help="serve a control socket")
     p.add_argument("--prefix", default="demo", help="file name prefix (default demo)")
     p.add_argument("--no-keys", action="store_true", help="do not read keys from the terminal")
+    p.add_argument("--tracker", choices=("sim",), default=None,
+                   help="object poses for the object:tracked channel: 'sim' = the simulated "
+                        "scene's magnetic tracker (with --sim --lockstep)")
     add_loop_arguments(p)
     add_wake_argument(p)
     add_bus_arguments(p)
@@ -73,11 +76,16 @@ def run(args: argparse.Namespace) -> int:
             if status is not None and kind in ("start", "stop"):
                 status.say(f"{kind}: {detail.get('file')}")
 
+        tracker = None
+        if args.tracker == "sim":
+            from wamctl.simulation import sim_tracker
+
+            tracker = sim_tracker(bus.server)
         teach = TeachMode(ctx.dynamics, library, out_dir, hand=ctx.hand,
-                          dispatcher=bus.dispatcher, metadata=meta, on_event=on_event)
+                          dispatcher=bus.dispatcher, metadata=meta, on_event=on_event,
+                          tracker=tracker, writer_factory=_writer_factory(ctx.lockstep))
         switch = ModeSwitch(teach)
         if ctx.hand is not None and not args.no_hand_init:
-            switch = ModeSwitch(teach)
             switch.mode = HandInitMode(ctx.dynamics, ctx.hand, switch, teach)
         session = Session(ctx.wam, switch, ctx.clock, period=period, socket_path=args.socket,
                           activate_timeout=args.activate_timeout)
@@ -122,6 +130,16 @@ def run(args: argparse.Namespace) -> int:
     return 130 if summary.get("interrupted") else 0
 
 
+def _writer_factory(lockstep: bool):
+    """The recorder: in lockstep the loop may run faster than the writer process, so a full
+    ring waits for it (simulated time waits too) instead of dropping records."""
+    import functools
+
+    from wamctl.record import RecordingWriter
+
+    return functools.partial(RecordingWriter, when_full="wait") if lockstep else RecordingWriter
+
+
 def _check_socket_path(path: str) -> None:
     import os
 
@@ -133,6 +151,3 @@ def _check_socket_path(path: str) -> None:
     if not os.access(d, os.W_OK):
         raise ConfigurationError(f"--socket {path!r}: directory {d!r} is not writable")
 
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(run(argparse.Namespace()))
