@@ -20,9 +20,11 @@ The original exception, where there is one, is kept in the ``from`` chain.
      ├── DiscoveryError                the pucks found do not make a robot the driver knows
      ├── SafetyFault                   the safety puck faulted or E-stopped; ``reason`` says why
      ├── WatchdogError                 the control loop stopped the arm (missed replies, late ticks)
+     ├── SensorFault                   an encoder reading is impossible (jump) or frozen (stuck);
+     │                                 ``code`` and ``puck`` say which
      └── ControlError(ValueError)      a controller produced an unusable command (NaN, wrong shape)
 
-``SafetyFault`` and ``WatchdogError`` are raised to the caller of the control loop after the
+``SafetyFault``, ``WatchdogError`` and ``SensorFault`` are raised to the caller of the control loop after the
 arm has been put in a safe state (zero torque, MODE IDLE).
 """
 
@@ -37,6 +39,7 @@ __all__ = [
     "ProtocolError",
     "PuckTimeoutError",
     "SafetyFault",
+    "SensorFault",
     "UnsupportedPropertyError",
     "WakeError",
     "WamError",
@@ -118,6 +121,25 @@ class SafetyFault(WamError):
 
 class WatchdogError(WamError):
     """The control loop's watchdog stopped the arm (missed replies or late ticks in a row)."""
+
+
+class SensorFault(WamError):
+    """A position sensor cannot be believed: samples jump beyond physics, or a count is stuck.
+
+    Parameters
+    ----------
+    reason : str
+    code : str or None
+        ``"jump"`` (rejected samples in a row) or ``"stuck"`` (no motion under torque).
+    puck : int or None
+        The puck whose encoder is at fault, when it is one.
+    """
+
+    def __init__(self, reason: str, *, code: str | None = None, puck: int | None = None):
+        super().__init__(reason)
+        self.reason = reason
+        self.code = code
+        self.puck = puck
 
 
 class ControlError(WamError, ValueError):

@@ -236,6 +236,36 @@ class Dispatcher:
             if msg is not None:
                 self._route(msg)
 
+    def drain(self) -> int:
+        """Route every frame already queued on the socket, without waiting (inline reader only).
+
+        The control loop calls this before it sends a tick's request: frames that arrived
+        since the last tick (late replies) are routed now, with nobody waiting for them, so
+        they are counted as unsolicited instead of being taken as answers to the new request.
+        Called from a thread that is not the inline reader it does nothing (the reader thread
+        routes frames as they come).
+
+        Returns
+        -------
+        int
+            Frames routed.
+        """
+        if self._inline_owner != threading.get_ident():
+            return 0
+        bus = self.bus
+        n = 0
+        while self._error is None:
+            try:
+                msg = bus.recv(timeout=0.0)
+            except BaseException as exc:
+                self._fail(exc)
+                break
+            if msg is None:
+                break
+            self._route(msg)
+            n += 1
+        return n
+
     @contextmanager
     def inline(self) -> Iterator[Dispatcher]:
         """Make the calling thread the bus reader while the block runs.

@@ -24,11 +24,14 @@ from dataclasses import dataclass
 from wamctl.devices.pendant import PendantState, decode_pendant
 from wamctl.devices.puck import DEFAULT_GET_RETRIES, DEFAULT_GET_TIMEOUT, Puck
 from wamctl.errors import ConfigurationError, SafetyFault, WamError
+from wamctl.puck.codec import MAX_PUCK_TORQUE
+from wamctl.puck.ids import Group
 from wamctl.puck.properties import SafetyMode
 
 __all__ = [
     "DEFAULT_IPNM",
     "IFAULT_VELOCITY_HISTORY",
+    "REQUIRED_GROUPS",
     "SafetyLimits",
     "SafetyModule",
     "describe_fault",
@@ -40,6 +43,9 @@ DEFAULT_IPNM = 2700
 IFAULT_VELOCITY_HISTORY = 5
 _Q412 = 4096.0
 _LIMIT_NAMES = ("VL1", "VL2", "TL1", "TL2")
+#: The groups the safety puck must listen to: the two torque groups and the position replies.
+REQUIRED_GROUPS = {"GRPA": int(Group.LOWER_WAM), "GRPB": int(Group.UPPER_WAM),
+                   "GRPC": int(Group.MOTOR_POSITION)}
 
 
 @dataclass(frozen=True)
@@ -233,6 +239,69 @@ class SafetyModule:
         self._pause()
         self.puck.set("TL1", int(warning * ipnm), blocking=True)
         self._pause()
+
+    def verify_configuration(self, *, repair: bool = True) -> list[str]:
+        """Check what the driver relies on; repair what has one right value, refuse the rest.
+
+        * GRPA/GRPB/GRPC must be 1, 2, 3: the module hears the packed torques (groups 1, 2)
+          it checks against TL1/TL2 and the position replies (group 3) it checks against
+          VL1/VL2 and takes as the heartbeat. A wrong group is set right and read back.
+        * TL2 must be in 1..8191 (0 switches the torque fault off; above 8191 it can never
+          trip, puck torques saturate there) and VL2 in 1..32767 (0 switches the velocity
+          fault off): refused, the driver does not pick a limit for the user.
+        * TL1 must be in 1..TL2 and VL1 in 1..VL2 (warnings): set to 0.9 × the fault value.
+        * MODE must be 0, 1 or 2.
+
+        Parameters
+        ----------
+        repair : bool
+            False: refuse what would be repaired, too.
+
+        Returns
+        -------
+        list of str
+            One line per repair made (empty when all was right).
+
+        Raises
+        ------
+        ConfigurationError
+            Naming the property, its value and what is needed.
+        """
+        notes: list[str] = []
+        puck = self.puck
+
+        def fix(name: str, value: int, want: int, why: str) -> None:
+            if not repair:
+                raise ConfigurationError(f"safety puck {name} = {value}, needed {want}: {why}")
+            puck.set(name, want, blocking=True)
+            back = puck.get(name)
+            if back != want:
+                raise ConfigurationError(
+                    f"safety puck {name} = {back} after writing {want} ({why}); refusing to run")
+            notes.append(f"safety puck {name} was {value}, set to {want} ({why})")
+            self._pause()
+
+        for name, want in REQUIRED_GROUPS.items():
+            value = puck.get(name)
+            if value != want:
+                fix(name, value, want, "the safety module must hear groups 1, 2 and 3")
+        raw = {name: puck.get(name) for name in _LIMIT_NAMES}
+        if not 0 < raw["TL2"] <= MAX_PUCK_TORQUE:
+            raise ConfigurationError(
+                f"safety puck TL2 = {raw['TL2']}: the torque fault is off or can never trip "
+                f"(needed 1..{MAX_PUCK_TORQUE}); set one with SafetyModule.set_torque_limit()")
+        if not 0 < raw["VL2"] < 32768:
+            raise ConfigurationError(
+                f"safety puck VL2 = {raw['VL2']}: the velocity fault is off (needed 1..32767); "
+                "set one with SafetyModule.set_velocity_limit()")
+        for warn, fault in (("TL1", "TL2"), ("VL1", "VL2")):
+            if not 0 < raw[warn] <= raw[fault]:
+                fix(warn, raw[warn], int(0.9 * raw[fault]),
+                    f"the warning must be in 1..{fault} = {raw[fault]}")
+        mode = puck.get("MODE")
+        if mode not in (SafetyMode.ESTOP, SafetyMode.IDLE, SafetyMode.ACTIVE):
+            raise ConfigurationError(f"safety puck MODE = {mode}: not ESTOP, IDLE or ACTIVE")
+        return notes
 
     def load_default_limits(self) -> None:
         """For VL1, VL2, TL1, TL2: SET DEF := id, SET LOAD := id, GET STAT (spec §4.4 step 7).

@@ -3,7 +3,9 @@
 :func:`connect` does what libbarrett's ``ProductManager`` + ``LowLevelWam`` constructor do:
 
 1. discovery, one known id at a time, safety puck first (:func:`~wamctl.robot.discovery.discover`);
-2. safety module start-up: DEF, LOAD, GET STAT for VL1, VL2, TL1, TL2 (§4.4 step 7);
+2. safety module start-up: DEF, LOAD, GET STAT for VL1, VL2, TL1, TL2 (§4.4 step 7); then
+   its configuration is verified (:meth:`SafetyModule.verify_configuration`: groups 1, 2, 3
+   repaired with a logged message, torque and velocity faults switched off refused);
 3. robot kind: puck 7 woken alone, POLES read (6 wrist, 8 gimbals); wake the other arm pucks;
 4. per puck GET CTS and IPNM; check P and T have the same ids on every puck; MODE IDLE to group 4;
 5. transmission matrices from the model's j2mp (:mod:`wamctl.models.config`);
@@ -16,6 +18,7 @@
 
 from __future__ import annotations
 
+import logging
 import time
 from dataclasses import dataclass, field
 
@@ -27,7 +30,7 @@ from wamctl.devices.group import PuckGroup
 from wamctl.devices.hand import Hand
 from wamctl.devices.puck import Puck
 from wamctl.devices.safety import SafetyModule
-from wamctl.errors import ConfigurationError, DiscoveryError, SafetyFault
+from wamctl.errors import ConfigurationError, DiscoveryError, SafetyFault, WamError
 from wamctl.puck.ids import ARM_IDS, FT_ID, HAND_IDS, SAFETY_ID, Group
 from wamctl.puck.properties import MotorMode, SafetyMode
 from wamctl.robot.discovery import PROBE_WINDOW, Inventory, arm_kind, discover
@@ -39,6 +42,7 @@ from wamctl.robot.wakeup import wake as wake_pucks
 __all__ = ["Robot", "connect", "home_pose", "joint_limits"]
 
 _ZERO_CHOICES = ("if_needed", True, False)
+log = logging.getLogger(__name__)
 
 
 def home_pose(kind: str) -> np.ndarray:
@@ -80,6 +84,8 @@ class Robot:
     inventory : Inventory
     zeroed_now : bool
         Whether connect defined the position (False when the safety puck said ZERO = 1).
+    safety_notes : list of str
+        What connect repaired in the safety module's configuration.
     """
 
     wam: LowLevelWam | None
@@ -90,6 +96,7 @@ class Robot:
     kind: str | None = None
     inventory: Inventory | None = None
     zeroed_now: bool = False
+    safety_notes: list[str] = field(default_factory=list)
 
     def activate(self, timeout: float = 30.0, *, keep_alive: bool = True, period: float = 0.002,
                  check_every: float = 0.05) -> None:
@@ -134,9 +141,20 @@ class Robot:
             if sleep > 0:
                 time.sleep(sleep)
 
-    def safe_stop(self) -> bool:
-        """Zero torques and MODE IDLE to the arm (best effort)."""
-        return self.wam.safe_stop() if self.wam is not None else True
+    def safe_stop(self):
+        """Zero torques, MODE IDLE to the arm and the safety module, confirmed (best effort).
+
+        Returns the arm's :class:`~wamctl.robot.low_level.StopReport` (True without an arm,
+        after lowering the safety module).
+        """
+        if self.wam is not None:
+            return self.wam.safe_stop()
+        try:
+            self.safety.set_mode(SafetyMode.IDLE)
+        except WamError as exc:
+            log.warning("safe_stop: safety MODE IDLE not confirmed: %s", exc)
+            return False
+        return True
 
 
 def connect(
@@ -156,6 +174,7 @@ def connect(
     probe_window: float = PROBE_WINDOW,
     tare_ft: bool = True,
     require_arm: bool = True,
+    repair_safety: bool = True,
 ) -> Robot:
     """Bring the robot up (see the module docstring for the steps).
 
@@ -183,6 +202,9 @@ def connect(
         Seconds each discovery probe waits.
     require_arm : bool
         Raise DiscoveryError when no arm answers (False: a hand-only or safety-only robot).
+    repair_safety : bool
+        Set a wrong safety-puck group (or warning limit) right, with a logged message; False
+        refuses it with ConfigurationError instead.
 
     Raises
     ------
@@ -192,6 +214,9 @@ def connect(
         A puck did not come back READY.
     ProtocolError
         Arm pucks with incompatible property tables.
+    ConfigurationError
+        The safety module's configuration is unusable (names the property): a torque or
+        velocity fault switched off, or a group that would not take the right value.
     """
     if zero not in _ZERO_CHOICES:
         raise ConfigurationError(f"zero must be one of {_ZERO_CHOICES}, got {zero!r}")
@@ -203,6 +228,9 @@ def connect(
     safety = SafetyModule(inv.pucks[SAFETY_ID])
     if load_default_limits:
         safety.load_default_limits()
+    notes = safety.verify_configuration(repair=repair_safety)
+    for line in notes:
+        log.warning("connect: %s", line)
 
     def wake_some(pucks: list[Puck]) -> None:
         if not wake:
@@ -212,7 +240,8 @@ def connect(
             return
         wake_pucks(pucks, spacing=wake_spacing, settle=wake_settle)
 
-    robot = Robot(wam=None, safety=safety, pucks=dict(inv.pucks), inventory=inv)
+    robot = Robot(wam=None, safety=safety, pucks=dict(inv.pucks), inventory=inv,
+                  safety_notes=notes)
     if not inv.arm_ids:
         if require_arm:
             mode = safety.mode()

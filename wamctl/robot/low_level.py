@@ -16,6 +16,14 @@ its arrays overwritten; call :meth:`JointReading.copy` to keep one.
 The 22-bit position wraps at ±2^21 counts (±512 motor revolutions), far outside the joint
 ranges, so counts are used as they come. Secondary (joint) encoders are not used: on a DLC-6
 reply only the motor count is taken.
+
+Every reply goes through :mod:`wamctl.robot.integrity` before it becomes a joint angle: a
+reply counts only for the tick whose request it answers (late ones are counted and dropped),
+frames of an impossible length or content on the arm's reply ids are counted and ignored,
+a position that moved faster than the motor can is rejected (several ticks in a row:
+:class:`~wamctl.errors.SensorFault`), and a motor whose count stays frozen under a torque
+that must move it is a stuck encoder (:class:`~wamctl.errors.SensorFault`).
+:attr:`LowLevelWam.integrity` holds the counters.
 """
 
 from __future__ import annotations
@@ -24,6 +32,7 @@ import logging
 import math
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass, field
 
 import can
 import numpy as np
@@ -31,13 +40,14 @@ import numpy as np
 from wamctl.bus import Dispatcher
 from wamctl.devices.puck import Puck, reply_matcher
 from wamctl.devices.safety import SafetyModule
-from wamctl.errors import ConfigurationError, ControlError, WamError
+from wamctl.errors import BusOffError, ConfigurationError, ControlError, WamError
 from wamctl.puck import codec
 from wamctl.puck.ids import HOST_ID, SAFETY_ID, Group, can_id
 from wamctl.puck.properties import MotorMode, SafetyMode
+from wamctl.robot.integrity import ReadingIntegrity
 from wamctl.robot.transmission import ArmTransmission
 
-__all__ = ["DEFAULT_TICK_TIMEOUT", "JointReading", "LowLevelWam"]
+__all__ = ["DEFAULT_TICK_TIMEOUT", "JointReading", "LowLevelWam", "StopReport"]
 
 log = logging.getLogger(__name__)
 
@@ -46,6 +56,51 @@ DEFAULT_TICK_TIMEOUT = 0.0015
 _SAFETY_REPLY_ID = can_id(SAFETY_ID, int(Group.OTHER), group=True)  # 0x546
 _MODE_ID = 8
 _STAT_ID = 5
+_MODE_REPLY = 0x80 | _MODE_ID
+_NAN = math.nan
+
+
+@dataclass
+class StopReport:
+    """What :meth:`LowLevelWam.safe_stop` did and what it could confirm.
+
+    Truthy when the stop commands went out (zero torques, MODE IDLE to the arm and to the
+    safety module); :attr:`ok` when, in addition, every arm puck answered MODE = IDLE and the
+    safety module answered IDLE (or ESTOP).
+
+    Attributes
+    ----------
+    sent : bool
+    confirmed : list of int
+        Arm pucks that answered MODE = IDLE.
+    unconfirmed : list of int
+        Arm pucks that did not (silent, unpowered, bus-off, or another mode).
+    safety_mode : int or None
+        The safety MODE read back (None: no answer).
+    problems : list of str
+        One line per thing that did not work.
+    """
+
+    sent: bool = True
+    confirmed: list[int] = field(default_factory=list)
+    unconfirmed: list[int] = field(default_factory=list)
+    safety_mode: int | None = None
+    problems: list[str] = field(default_factory=list)
+
+    def __bool__(self) -> bool:
+        return self.sent
+
+    @property
+    def ok(self) -> bool:
+        return (self.sent and not self.unconfirmed
+                and self.safety_mode in (SafetyMode.IDLE, SafetyMode.ESTOP))
+
+    def summary(self) -> str:
+        """One line for a person."""
+        if self.ok:
+            return f"arm stopped: pucks {self.confirmed} IDLE, safety module " \
+                   f"{SafetyMode(self.safety_mode).name}"
+        return "arm stop not confirmed: " + "; ".join(self.problems or ["unknown"])
 
 
 class JointReading:
@@ -63,6 +118,11 @@ class JointReading:
     missing : ndarray of bool, shape (n,)
         Joints whose position reply did not arrive this tick.
     n_missing : int
+    rejected : ndarray of bool, shape (n,)
+        Joints whose position was rejected as a jump this tick (they keep their last value).
+    n_rejected : int
+    n_late : int
+        Replies to earlier ticks that arrived in this one (dropped).
     safety_mode : int or None
         Safety MODE read this tick (0 ESTOP, 1 IDLE, 2 ACTIVE), None when not polled or lost.
     t : float
@@ -71,7 +131,8 @@ class JointReading:
         Number of updates so far, starting at 1.
     """
 
-    __slots__ = ("counts", "dq", "missing", "n_missing", "q", "safety_mode", "t", "tick")
+    __slots__ = ("counts", "dq", "missing", "n_late", "n_missing", "n_rejected", "q", "rejected",
+                 "safety_mode", "t", "tick")
 
     def __init__(self, n: int):
         self.q = np.zeros(n)
@@ -79,6 +140,9 @@ class JointReading:
         self.dq = np.zeros(n)
         self.missing = np.zeros(n, dtype=bool)
         self.n_missing = 0
+        self.rejected = np.zeros(n, dtype=bool)
+        self.n_rejected = 0
+        self.n_late = 0
         self.safety_mode: int | None = None
         self.t = 0.0
         self.tick = 0
@@ -91,6 +155,9 @@ class JointReading:
         out.dq[:] = self.dq
         out.missing[:] = self.missing
         out.n_missing = self.n_missing
+        out.rejected[:] = self.rejected
+        out.n_rejected = self.n_rejected
+        out.n_late = self.n_late
         out.safety_mode = self.safety_mode
         out.t = self.t
         out.tick = self.tick
@@ -104,6 +171,8 @@ class JointReading:
             "dq": self.dq.tolist(),
             "counts": [int(c) for c in self.counts],
             "n_missing": self.n_missing,
+            "n_rejected": self.n_rejected,
+            "n_late": self.n_late,
             "safety_mode": self.safety_mode,
         }
 
@@ -134,6 +203,11 @@ class LowLevelWam:
         (lower, upper) joint limits [rad].
     kind : str
         "wam7w", "wam7g", "wam4" or "wam3".
+    period : float
+        Control period [s], the least time one update stands for in the jump check.
+    integrity : ReadingIntegrity, optional
+        The reply checks with their settings (default: built from the transmission,
+        ``period`` and ``joint_limits``).
 
     Attributes
     ----------
@@ -142,6 +216,8 @@ class LowLevelWam:
         The object every update() fills.
     last_puck_torques : ndarray, shape (n,)
         The puck units last sent (after saturation and floor).
+    integrity : ReadingIntegrity
+        Late/garbage/rejected/stuck counters in ``integrity.stats``.
     """
 
     def __init__(
@@ -156,6 +232,8 @@ class LowLevelWam:
         home=None,
         joint_limits=None,
         kind: str = "wam7w",
+        period: float = 0.002,
+        integrity: ReadingIntegrity | None = None,
     ):
         n = len(pucks)
         if transmission.n != n:
@@ -200,13 +278,46 @@ class LowLevelWam:
             for g, (lo, hi) in zip(torque_groups, self._slices, strict=False)
         )
         self._armed = False  # safety seen ACTIVE since the last reset
+        self.integrity = integrity if integrity is not None else ReadingIntegrity(
+            transmission, period=period, joint_limits=self.joint_limits)
+        self._counts_prev = np.zeros(n)
+        self._since_prev = np.full(n, _NAN)
+        self._unsolicited_seen = [0] * n
+        self._debtor_scratch = np.zeros(n, dtype=bool)
 
     # ------------------------------------------------------------------ tick path
 
-    @staticmethod
-    def _match(msg: can.Message) -> bool:
-        # position frames pass; on the safety reply id only a MODE reply (0x88) is taken
-        return msg.arbitration_id != _SAFETY_REPLY_ID or (len(msg.data) >= 1 and msg.data[0] == 0x88)
+    def _match(self, msg: can.Message) -> bool:
+        """Which frames on the tick's keys are replies: DLC 3/6 positions, a MODE reply."""
+        data = msg.data
+        if msg.arbitration_id == _SAFETY_REPLY_ID:
+            if len(data) < 1 or data[0] != _MODE_REPLY:
+                return False  # another property's reply: somebody else's
+            if len(data) in (4, 6) and data[1] == 0:
+                return True
+            self.integrity.stats.garbage += 1
+            return False
+        if len(data) == 3 or len(data) == 6:
+            return True
+        self.integrity.stats.garbage += 1
+        return False
+
+    def _settle_debts(self) -> bool:
+        """Before a tick's request: pay owed replies with frames that came while nobody waited.
+
+        Returns whether any reply is still owed (then the tick expects two frames from it).
+        """
+        ig = self.integrity
+        unsolicited = self.dispatcher.unsolicited
+        since = ig.debt_since
+        for i, key in enumerate(self._pos_keys):
+            if since[i] == since[i]:  # not NaN: owed
+                seen = unsolicited.get(key, 0)
+                if seen > self._unsolicited_seen[i]:
+                    ig.stats.late += seen - self._unsolicited_seen[i]
+                    since[i] = _NAN
+        ig.write_off(time.monotonic())
+        return ig.has_debt()
 
     def update(self, timeout: float = DEFAULT_TICK_TIMEOUT, *, now: float | None = None) -> JointReading:
         """One position read: GET P to group 4 (and GET MODE to the safety puck if polled).
@@ -214,7 +325,8 @@ class LowLevelWam:
         Parameters
         ----------
         timeout : float
-            Seconds to wait for the replies (the per-tick deadline).
+            Seconds to wait for the replies (the per-tick deadline); a reply that arrives
+            later is late: counted in ``integrity.stats.late`` and never used.
         now : float, optional
             The tick's time [s] (the control clock's, e.g. simulated time in lockstep); used
             for :attr:`JointReading.t` and the velocity. Default ``time.monotonic()``.
@@ -228,11 +340,25 @@ class LowLevelWam:
         ------
         BusError
             If the transport failed. Missing replies never raise; they are counted.
+        SensorFault
+            Positions rejected as jumps several ticks in a row, or a stuck encoder.
         """
         d = self.dispatcher
         r = self.reading
+        ig = self.integrity
         poll = self.poll_safety
-        w = d.expect(self._needed_safety if poll else self._needed_plain, match=self._match)
+        d.drain()  # late replies queued since the last tick: routed now, to nobody
+        needed = self._needed_safety if poll else self._needed_plain
+        debt = ig.has_debt() and self._settle_debts()
+        if debt:
+            needed = dict(needed)
+            since = ig.debt_since
+            for i, key in enumerate(self._pos_keys):
+                if since[i] == since[i]:
+                    needed[key] = 2
+            np.copyto(self._since_prev, since)
+        w = d.expect(needed, match=self._match)
+        t_send = time.monotonic()
         try:
             d.send(self._get_p)
             if poll:
@@ -244,23 +370,54 @@ class LowLevelWam:
         t = time.monotonic() if now is None else float(now)
 
         counts = r.counts
+        np.copyto(self._counts_prev, counts)
         missing = r.missing
         missing[:] = True
         index = self._index
         mode = None
+        n_late = 0
         for key, got in frames.items():
             if not got:
                 continue
-            data = got[0].data
             if key == self._safety_key:
-                mode = codec.decode_reply(bytes(data), _MODE_ID)
+                value = codec.decode_reply(bytes(got[-1].data), _MODE_ID)
+                if 0 <= value <= 2:
+                    mode = value
+                else:
+                    ig.stats.garbage += 1
                 continue
             i = index[key[0]]
-            v = codec.decode_position(bytes(data))
+            k = len(got)
+            if debt and needed[key] == 2:
+                n_late += 1  # the first frame answers an earlier request
+                if k < 2:
+                    continue
+                own = got[1]
+                k -= 1
+            else:
+                own = got[0]
+            if k > 1:
+                ig.stats.extra += k - 1
+            v = codec.decode_position(bytes(own.data))
             counts[i] = v if v.__class__ is int else v[0]
             missing[i] = False
         n_missing = int(missing.sum())
+        if n_late:
+            ig.stats.late += n_late
+        if n_missing or debt:
+            # a missing reply is owed from the oldest request still unanswered
+            since = ig.debt_since
+            if debt:
+                np.copyto(since, self._since_prev)
+            np.copyto(since, t_send, where=missing & np.isnan(since))
+            np.copyto(since, _NAN, where=~missing)
+            unsolicited = d.unsolicited
+            for i, key in enumerate(self._pos_keys):
+                if missing[i]:
+                    self._unsolicited_seen[i] = unsolicited.get(key, 0)
 
+        tick = r.tick + 1
+        n_rej = ig.check_positions(counts, missing, t, tick)
         np.copyto(self._q_prev, r.q)
         self.transmission.counts_to_joint(counts, out=r.q)
         if self._t_prev is not None and t > self._t_prev:
@@ -271,10 +428,17 @@ class LowLevelWam:
         self._t_prev = t
         r.t = t
         r.n_missing = n_missing
+        np.copyto(r.rejected, ig.rejected)
+        r.n_rejected = n_rej
+        r.n_late = n_late
         r.safety_mode = mode
-        r.tick += 1
+        r.tick = tick
         if mode == SafetyMode.ACTIVE:
             self._armed = True
+        if mode == SafetyMode.ACTIVE or not poll:
+            ig.check_stuck(self._counts_prev, counts, ig.accepted, self.last_puck_torques, r.q)
+        elif mode is not None:
+            ig.pause_stuck()
         return r
 
     def command_torques(self, jt) -> None:
@@ -334,42 +498,92 @@ class LowLevelWam:
         """ACTIVE has been seen in a polled update since the last fault."""
         return self._armed
 
-    def safe_stop(self, confirm_timeout: float = 0.02) -> bool:
-        """Best effort: zero torques, MODE := IDLE to group 4, then confirm. Never raises WamError.
+    def _send_stop(self, msg: can.Message, what: str, report: StopReport) -> bool:
+        """Send one stop frame; while bus-off, still try the transport once (best effort)."""
+        try:
+            self.dispatcher.send(msg)
+            return True
+        except BusOffError:
+            try:  # the controller may already be back; the dispatcher waits for RESTARTED
+                self.dispatcher.bus.send(msg, timeout=0.05)
+                return True
+            except Exception as exc:  # noqa: BLE001 - a stop must not raise
+                report.problems.append(f"{what} not sent: bus-off ({type(exc).__name__}: {exc})")
+        except WamError as exc:
+            report.problems.append(f"{what} not sent: {exc}")
+        return False
 
-        The confirmation is a GET STAT to group 4: when a puck's reply arrives it has
-        processed the MODE IDLE before it. At most ``confirm_timeout`` seconds are spent
-        waiting (silent pucks are logged, not raised).
+    def safe_stop(self, confirm_timeout: float = 0.05) -> StopReport:
+        """Best effort: zero torques, MODE IDLE to the arm and the safety module, confirm each.
+
+        Never raises a WamError. Steps: zero torques to every torque group; MODE := IDLE to
+        group 4; MODE := IDLE to the safety puck (software may lower it; ESTOP stays ESTOP),
+        so that the safety board itself holds every arm puck in IDLE, even one that no longer
+        hears the host; then one GET MODE to group 4 and to the safety puck, answered by
+        each puck after it processed the SETs (pucks handle frames in order). At most
+        ``confirm_timeout`` seconds are spent waiting. While bus-off the frames are still
+        offered to the transport once.
 
         Returns
         -------
-        bool
-            Whether both steps were sent.
+        StopReport
+            Truthy when the stop frames went out; ``report.ok`` when every arm puck said
+            IDLE and the safety module IDLE or ESTOP; ``report.unconfirmed`` names the
+            pucks that did not. Problems are also logged as warnings.
         """
-        ok = True
+        rep = StopReport()
+        pt = self._pt
+        pt[:] = 0.0
+        for msg, (lo, hi) in zip(self._torque_msgs, self._slices, strict=False):
+            msg.data = bytearray(codec.pack_torques([0] * (hi - lo)))
+            rep.sent &= self._send_stop(msg, "zero torques", rep)
+        self.last_puck_torques[:] = 0.0
+        rep.sent &= self._send_stop(
+            codec.make_set(int(Group.WAM), _MODE_ID, int(MotorMode.IDLE), group=True),
+            "arm MODE IDLE", rep)
+        if self.safety is not None:
+            rep.sent &= self._send_stop(
+                codec.make_set(self.safety.id, _MODE_ID, int(SafetyMode.IDLE)),
+                "safety MODE IDLE", rep)
+        keys = list(self._stat_keys)
+        msgs = [codec.make_get(int(Group.WAM), _MODE_ID, group=True)]
+        if self._safety_key is not None:
+            keys.append(self._safety_key)
+            msgs.append(self._get_mode)
+        got: dict = {}
         try:
-            self.zero_torques()
+            got = self.dispatcher.request_frames(
+                msgs, {k: 1 for k in keys}, confirm_timeout, match=reply_matcher(_MODE_ID),
+                partial=True)
         except WamError as exc:
-            log.warning("safe_stop: zero torques not sent: %s", exc)
-            ok = False
-        try:
-            self.dispatcher.send(codec.make_set(int(Group.WAM), _MODE_ID, int(MotorMode.IDLE), group=True))
-        except WamError as exc:
-            log.warning("safe_stop: MODE IDLE not sent: %s", exc)
-            return False
-        # confirm: a GET STAT to group 4 is answered only after each puck processed the SET
-        # (pucks handle frames in order); silent pucks only cost the short window
-        try:
-            got = self.dispatcher.request(
-                codec.make_get(int(Group.WAM), _STAT_ID, group=True), self._stat_keys,
-                confirm_timeout, match=reply_matcher(_STAT_ID), partial=True,
-            )
-            if len(got) < len(self._stat_keys):
-                log.warning("safe_stop: pucks %s did not confirm MODE IDLE",
-                            sorted(set(self.ids) - {k[0] for k in got}))
-        except WamError as exc:
-            log.warning("safe_stop: MODE IDLE not confirmed: %s", exc)
-        return ok
+            rep.problems.append(f"MODE IDLE not confirmed: {exc}")
+        for pid, key in zip(self.ids, self._stat_keys, strict=True):
+            frames = got.get(key) or []
+            value = None
+            if frames:
+                try:
+                    value = codec.decode_reply(bytes(frames[-1].data), _MODE_ID)
+                except WamError:
+                    value = None
+            (rep.confirmed if value == MotorMode.IDLE else rep.unconfirmed).append(pid)
+        if rep.unconfirmed:
+            rep.problems.append(f"pucks {rep.unconfirmed} did not confirm MODE IDLE")
+        if self._safety_key is not None:
+            frames = got.get(self._safety_key) or []
+            if frames:
+                try:
+                    rep.safety_mode = codec.decode_reply(bytes(frames[-1].data), _MODE_ID)
+                except WamError:
+                    rep.safety_mode = None
+            if rep.safety_mode not in (SafetyMode.IDLE, SafetyMode.ESTOP):
+                rep.problems.append(
+                    "safety module did not confirm IDLE" if rep.safety_mode is None
+                    else f"safety module is still MODE {rep.safety_mode}")
+        self._armed = False
+        self.integrity.pause_stuck()
+        for line in rep.problems:
+            log.warning("safe_stop: %s", line)
+        return rep
 
     # ------------------------------------------------------------------ zeroing
 
@@ -406,6 +620,7 @@ class LowLevelWam:
         if self.safety is not None:
             self.safety.set_zeroed()
         self._t_prev = None
+        self.integrity.reset_reference()
         return counts
 
     def within_limits(self, q=None, margin: float = 0.0) -> np.ndarray:

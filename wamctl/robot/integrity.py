@@ -1,0 +1,326 @@
+"""Reply integrity of one tick: which reply counts, which position is believable, which
+encoder is stuck.
+
+Three checks, all O(n) numpy on arrays preallocated by :class:`ReadingIntegrity`:
+
+**Late replies** (replies carry no tick number). Pucks answer in order, so a reply missing
+at the end of tick *k* is either lost or still in flight. The puck then *owes* one reply
+(``debt``): in the next ticks the first frame from it pays the debt (counted as late and
+dropped) and only a second frame is taken for the tick itself. A debt older than
+``late_horizon`` seconds is written off (the reply was lost). Frames already queued before a
+tick's request is sent are routed first (:meth:`wamctl.bus.Dispatcher.drain`): with nobody
+waiting for them they are unsolicited, and they pay debts too. Reading chosen: when the
+frames are ambiguous (a debt and exactly one frame: a late reply, or a lost one and the
+tick's own), the frame is taken as the late one: a reply is never used for a later tick,
+at the price of one more missing tick after a lost reply.
+
+**Position jumps.** A motor can turn no faster than its no-load speed (wam_model.md §3.4:
+M1-M4 100.218 rad/s, M5-M6 192.309, M7 569.022 at 48 V), which through the transmission is
+the joint limit of wam_model.md §1.4 (J1 2.39 rad/s ... J7 38.1). A count that moved more
+than ``speed_margin`` × that speed × the elapsed time (at least one control period per tick,
+so lockstep's fast wall clock does not shrink it) + ``count_margin`` counts since the last
+accepted sample is *rejected*: counted, the joint keeps its last value; ``max_rejected``
+ticks in a row with a rejected sample raise :class:`~wamctl.errors.SensorFault`.
+
+**Stuck encoders.** A held joint does not move because its net torque is within static
+friction, and it stays so: the holding torque (gravity at a still pose) does not change
+while the pose does not. So a motor whose count has not changed for ``stuck_ticks`` ticks
+while the torque commanded to it stays more than its static-friction bound away from the
+torque it had when it last moved is stuck (Newton: that change of net torque beyond
+friction must accelerate it). The bound is ``friction_margin`` × the joint Coulomb friction
+of wam_model.md §6.1 (J1-J4 ≤ 1.5 N·m, J5-J7 ≤ 0.2 N·m) mapped to puck units through the
+transmission. Joints within ``limit_margin`` of a joint limit are exempt (a joint stop also
+holds a joint against torque), and so is a robot whose safety module is not ACTIVE (the
+pucks ignore torques then).
+
+What is not checked: secondary (joint) encoders against the motor encoders — the emulated
+WAM has none, and a DLC-6 reply's secondary count is ignored.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from wamctl.errors import SensorFault
+
+__all__ = [
+    "JOINT_COULOMB_FRICTION_MAX",
+    "MOTOR_NO_LOAD_SPEED",
+    "IntegrityStats",
+    "ReadingIntegrity",
+]
+
+#: Motor no-load speed at 48 V [motor rad/s], per arm puck 1..7 (wam_model.md §3.4, WIKI-M).
+MOTOR_NO_LOAD_SPEED = (100.218, 100.218, 100.218, 100.218, 192.309, 192.309, 569.022)
+#: Upper end of the joint Coulomb friction ranges [N·m] (wam_model.md §6.1, UNCONFIRMED).
+JOINT_COULOMB_FRICTION_MAX = (1.5, 1.5, 1.5, 1.5, 0.2, 0.2, 0.2)
+
+
+class IntegrityStats:
+    """Counters over a run (plain ints; :meth:`as_dict` for JSON).
+
+    Attributes
+    ----------
+    late : int
+        Replies that arrived after their tick (dropped).
+    written_off : int
+        Owed replies given up as lost after ``late_horizon``.
+    rejected : int
+        Position samples rejected by the jump check.
+    garbage : int
+        Frames on the arm's reply ids with an impossible length or content.
+    extra : int
+        More frames on a reply id in one tick than requests (the surplus was dropped).
+    stuck : int
+        Stuck-encoder faults raised.
+    """
+
+    __slots__ = ("extra", "garbage", "late", "rejected", "stuck", "written_off")
+
+    def __init__(self) -> None:
+        self.reset()
+
+    def reset(self) -> None:
+        self.late = 0
+        self.written_off = 0
+        self.rejected = 0
+        self.garbage = 0
+        self.extra = 0
+        self.stuck = 0
+
+    def as_dict(self) -> dict[str, int]:
+        return {k: getattr(self, k) for k in self.__slots__}
+
+
+class ReadingIntegrity:
+    """The per-joint state of the three checks (see the module docstring).
+
+    Parameters
+    ----------
+    transmission : ArmTransmission
+    period : float
+        Control period [s]: the least time one tick can stand for.
+    joint_limits : ndarray, shape (n, 2), optional
+    late_horizon : float
+        Seconds an owed reply is waited for before it is written off.
+    speed_margin : float
+        Factor on the no-load speed.
+    count_margin : float
+        Counts always allowed (quantisation).
+    max_rejected : int
+        Ticks in a row with a rejected sample that raise SensorFault.
+    stuck_ticks : int
+        Ticks without a count change under a changed torque that raise SensorFault.
+    friction_margin : float
+        Factor on the Coulomb friction bound.
+    limit_margin : float
+        Joints this close to a limit [rad] are not checked for sticking.
+    """
+
+    def __init__(
+        self,
+        transmission,
+        *,
+        period: float = 0.002,
+        joint_limits=None,
+        late_horizon: float = 0.005,
+        speed_margin: float = 1.5,
+        count_margin: float = 8.0,
+        max_rejected: int = 3,
+        stuck_ticks: int = 250,
+        friction_margin: float = 2.0,
+        limit_margin: float = 0.05,
+    ):
+        n = transmission.n
+        self.n = n
+        self.transmission = transmission
+        self.period = float(period)
+        self.late_horizon = float(late_horizon)
+        self.max_rejected = int(max_rejected)
+        self.stuck_ticks = int(stuck_ticks)
+        self.count_margin = float(count_margin)
+        self.limit_margin = float(limit_margin)
+        self.joint_limits = None if joint_limits is None else np.asarray(joint_limits, float)
+        speed = np.array(MOTOR_NO_LOAD_SPEED[:n] + (MOTOR_NO_LOAD_SPEED[-1],) * max(0, n - 7))
+        #: counts per second a motor can at most turn
+        self.count_speed = speed * transmission.cpr * float(speed_margin)
+        friction = np.array(JOINT_COULOMB_FRICTION_MAX[:n] + (0.2,) * max(0, n - 7))
+        #: puck units: a torque change beyond this must move the motor
+        self.torque_bound = np.abs(transmission.j2pt) @ (friction * float(friction_margin))
+        self.stats = IntegrityStats()
+        # ---- preallocated state
+        self.debt_since = np.full(n, math.nan)  # wall time of the oldest owed request
+        self.acc_counts = np.zeros(n)  # last accepted count per motor
+        self.acc_t = np.zeros(n)  # its time
+        self.acc_tick = np.zeros(n)  # its tick
+        self.have_ref = np.zeros(n, dtype=bool)
+        self.rejected = np.zeros(n, dtype=bool)
+        self.rejected_streak = 0
+        self.rest_torque = np.zeros(n)  # puck torque when the count last changed
+        self.still = np.zeros(n, dtype=np.int64)  # ticks without change under changed torque
+        self._bound = np.zeros(n)
+        self._dt = np.zeros(n)
+        self._tmp = np.zeros(n)
+        self._same = np.zeros(n, dtype=bool)
+        self._push = np.zeros(n, dtype=bool)
+        self._moved = np.zeros(n, dtype=bool)
+        self._ok = np.zeros(n, dtype=bool)
+        #: motors with a fresh, accepted sample in the last :meth:`check_positions`
+        self.accepted = self._ok
+        self._stuck_live = False
+
+    # ------------------------------------------------------------------ lifecycle
+
+    def reset_reference(self) -> None:
+        """Forget the accepted positions (after a position definition or a reboot)."""
+        self.have_ref[:] = False
+        self.still[:] = 0
+        self._stuck_live = False
+        self.rejected_streak = 0
+        self.debt_since[:] = math.nan
+
+    # ------------------------------------------------------------------ late replies
+
+    def has_debt(self) -> bool:
+        return not np.isnan(self.debt_since).all()
+
+    def write_off(self, now_wall: float) -> None:
+        """Give up owed replies older than the horizon."""
+        old = (now_wall - self.debt_since) > self.late_horizon  # NaN compares False
+        if old.any():
+            self.stats.written_off += int(old.sum())
+            self.debt_since[old] = math.nan
+
+    # ------------------------------------------------------------------ position jumps
+
+    def check_positions(self, counts, missing, t: float, tick: int) -> int:
+        """Reject implausible samples in ``counts`` (in place: they get the accepted value).
+
+        Parameters
+        ----------
+        counts : ndarray, shape (n,)
+            This tick's counts; missing entries hold the last value.
+        missing : ndarray of bool, shape (n,)
+        t : float
+            The tick's time [s].
+        tick : int
+
+        Returns
+        -------
+        int
+            Number of samples rejected this tick.
+
+        Raises
+        ------
+        SensorFault
+            ``max_rejected`` ticks in a row with a rejected sample (code "jump").
+        """
+        rej = self.rejected
+        have = self.have_ref
+        dt = self._dt
+        np.subtract(t, self.acc_t, out=dt)
+        np.maximum(dt, (tick - self.acc_tick) * self.period, out=dt)
+        bound = self._bound
+        np.multiply(self.count_speed, dt, out=bound)
+        bound += self.count_margin
+        tmp = self._tmp
+        np.subtract(counts, self.acc_counts, out=tmp)
+        np.abs(tmp, out=tmp)
+        np.greater(tmp, bound, out=rej)
+        rej &= have
+        ok = self._ok
+        np.logical_not(missing, out=ok)
+        rej &= ok
+        n_rej = int(rej.sum()) if rej.any() else 0
+        if n_rej:
+            counts[rej] = self.acc_counts[rej]
+            self.stats.rejected += n_rej
+            self.rejected_streak += 1
+            if self.rejected_streak >= self.max_rejected:
+                bad = [int(i) + 1 for i in np.flatnonzero(rej)]
+                self.rejected_streak = 0
+                raise SensorFault(
+                    f"position of puck(s) {bad} jumped beyond the motor's no-load speed "
+                    f"{self.max_rejected} ticks in a row; arm stopped", code="jump",
+                    puck=bad[0] if len(bad) == 1 else None)
+        else:
+            self.rejected_streak = 0
+        if n_rej:
+            ok &= ~rej
+        np.copyto(self.acc_counts, counts, where=ok)
+        np.copyto(self.acc_t, t, where=ok)
+        np.copyto(self.acc_tick, tick, where=ok)
+        have |= ok
+        return n_rej
+
+    # ------------------------------------------------------------------ stuck encoders
+
+    def pause_stuck(self) -> None:
+        """The torques do not act (safety not ACTIVE): restart the stuck check when they do."""
+        self._stuck_live = False
+
+    def check_stuck(self, prev_counts, counts, accepted, puck_torque, q) -> None:
+        """Update the stuck-encoder streaks with one tick.
+
+        Parameters
+        ----------
+        prev_counts, counts : ndarray, shape (n,)
+            Accepted counts of the previous and this tick.
+        accepted : ndarray of bool, shape (n,)
+            Motors with a fresh, accepted sample this tick.
+        puck_torque : ndarray, shape (n,)
+            Puck units in force since the previous tick (what was last sent).
+        q : ndarray, shape (n,)
+            Joint angles [rad] (for the limit exemption).
+
+        Raises
+        ------
+        SensorFault
+            A motor's count did not change for ``stuck_ticks`` ticks under a torque that
+            must move it (code "stuck").
+        """
+        if not self._stuck_live:  # (re)start: the torque now in force is the resting one
+            np.copyto(self.rest_torque, puck_torque)
+            self.still[:] = 0
+            self._stuck_live = True
+            return
+        same = self._same
+        np.equal(prev_counts, counts, out=same)
+        moved = self._moved
+        np.logical_not(same, out=moved)
+        moved &= accepted
+        if moved.any():
+            self.rest_torque[moved] = puck_torque[moved]
+            self.still[moved] = 0
+        push = self._push
+        tmp = self._tmp
+        np.subtract(puck_torque, self.rest_torque, out=tmp)
+        np.abs(tmp, out=tmp)
+        np.greater(tmp, self.torque_bound, out=push)
+        push &= same
+        push &= accepted
+        if self.joint_limits is not None and push.any():
+            lo = self.joint_limits[:, 0] + self.limit_margin
+            hi = self.joint_limits[:, 1] - self.limit_margin
+            inside = (q > lo) & (q < hi)
+            # a motor is exempt when a joint it drives is at a stop
+            at_stop = (np.abs(self.transmission.j2mp) > 1e-9) @ ~inside
+            push &= ~at_stop
+        self.still += push
+        self.still *= push
+        worst = int(self.still.argmax())
+        if self.still[worst] >= self.stuck_ticks:
+            self.stats.stuck += 1
+            ticks = int(self.still[worst])
+            self.still[:] = 0
+            raise SensorFault(
+                f"encoder of puck {worst + 1} is stuck: its count did not change for {ticks} "
+                f"ticks while the torque commanded to it moved "
+                f"{abs(puck_torque[worst] - self.rest_torque[worst]):.0f} puck units from where "
+                f"it rested (static friction bound {self.torque_bound[worst]:.0f}); arm stopped",
+                code="stuck", puck=worst + 1)
+
+    def as_dict(self) -> dict[str, int]:
+        return self.stats.as_dict()
