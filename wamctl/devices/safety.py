@@ -19,6 +19,8 @@ is slept between them.
 from __future__ import annotations
 
 import time
+import weakref
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from wamctl.devices.pendant import PendantState, decode_pendant
@@ -142,6 +144,7 @@ class SafetyModule:
         self.config_spacing = float(config_spacing)
         self.ipnm = float(ipnm)
         self.mode_prop_id = puck.prop("MODE").id if puck.has("MODE") else 8
+        self._step_listeners: list[weakref.WeakMethod] = []
 
     @property
     def id(self) -> int:
@@ -326,8 +329,23 @@ class SafetyModule:
         self.puck.set("ZERO", 1, blocking=True)
 
     def ignore_next_velocity_fault(self) -> None:
-        """SET IFAULT := 5, before a step change of the reported positions (zeroing, start-up)."""
+        """SET IFAULT := 5, before a step change of the reported positions (zeroing, start-up).
+
+        Also tells the listeners (:meth:`on_position_step`: the arm's jump check) that the
+        next positions may step.
+        """
         self.puck.set("IFAULT", IFAULT_VELOCITY_HISTORY, blocking=True)
+        alive = []
+        for ref in self._step_listeners:
+            fn = ref()
+            if fn is not None:
+                fn()
+                alive.append(ref)
+        self._step_listeners = alive
+
+    def on_position_step(self, method: Callable[[], None]) -> None:
+        """Call the bound ``method`` whenever a position step is announced (weakly held)."""
+        self._step_listeners.append(weakref.WeakMethod(method))
 
     def pendant_state(self) -> PendantState:
         """Read and decode PEN."""

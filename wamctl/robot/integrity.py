@@ -3,16 +3,21 @@ encoder is stuck.
 
 Three checks, all O(n) numpy on arrays preallocated by :class:`ReadingIntegrity`:
 
-**Late replies** (replies carry no tick number). Pucks answer in order, so a reply missing
-at the end of tick *k* is either lost or still in flight. The puck then *owes* one reply
-(``debt``): in the next ticks the first frame from it pays the debt (counted as late and
-dropped) and only a second frame is taken for the tick itself. A debt older than
-``late_horizon`` seconds is written off (the reply was lost). Frames already queued before a
-tick's request is sent are routed first (:meth:`wamctl.bus.Dispatcher.drain`): with nobody
-waiting for them they are unsolicited, and they pay debts too. Reading chosen: when the
-frames are ambiguous (a debt and exactly one frame: a late reply, or a lost one and the
-tick's own), the frame is taken as the late one: a reply is never used for a later tick,
-at the price of one more missing tick after a lost reply.
+**Late replies** (replies carry no tick number). Pucks answer in order and the transport
+keeps the order of frames (CAN, SocketCAN, python-can's virtual and remote buses are FIFO;
+the pucks of one GET P answer in id order, the safety MODE reply after them). A reply
+missing at the end of tick *k* is either lost or still in flight; in flight it is *owed*:
+in the next tick the first frames from that puck pay what it owes (counted as late and
+dropped) and only the next one is taken for the tick itself. FIFO settles which it was as
+soon as a reply produced *after* it arrives: when puck *j* (or the MODE reply, which comes
+last) delivered this tick's reply, every frame produced before it — the replies of the
+pucks before *j* — has arrived or never will, so what those pucks still owe is written off
+as lost. Without such evidence (every reply late: a stalled peer) a debt is written off
+after ``late_horizon`` seconds. Frames already queued before a tick's request is sent are
+routed first (:meth:`wamctl.bus.Dispatcher.drain`): with nobody waiting they are
+unsolicited, and they pay debts too. Reading chosen: when a puck owes and delivers fewer
+frames than it owes plus one, they are all taken as late (a lost older reply then costs one
+more missing tick): a reply is never used for a later tick.
 
 **Position jumps.** A motor can turn no faster than its no-load speed (wam_model.md §3.4:
 M1-M4 100.218 rad/s, M5-M6 192.309, M7 569.022 at 48 V), which through the transmission is
@@ -39,8 +44,6 @@ WAM has none, and a DLC-6 reply's secondary count is ignored.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from wamctl.errors import SensorFault
@@ -66,7 +69,7 @@ class IntegrityStats:
     late : int
         Replies that arrived after their tick (dropped).
     written_off : int
-        Owed replies given up as lost after ``late_horizon``.
+        Owed replies given up as lost (FIFO evidence or ``late_horizon``).
     rejected : int
         Position samples rejected by the jump check.
     garbage : int
@@ -104,7 +107,9 @@ class ReadingIntegrity:
         Control period [s]: the least time one tick can stand for.
     joint_limits : ndarray, shape (n, 2), optional
     late_horizon : float
-        Seconds an owed reply is waited for before it is written off.
+        Seconds an owed reply is waited for, without FIFO evidence, before it is written off.
+    slots : int
+        Reply slots tracked for lateness: the n arm pucks, plus one for the safety MODE reply.
     speed_margin : float
         Factor on the no-load speed.
     count_margin : float
@@ -125,7 +130,8 @@ class ReadingIntegrity:
         *,
         period: float = 0.002,
         joint_limits=None,
-        late_horizon: float = 0.005,
+        late_horizon: float = 0.1,
+        slots: int | None = None,
         speed_margin: float = 1.5,
         count_margin: float = 8.0,
         max_rejected: int = 3,
@@ -151,7 +157,10 @@ class ReadingIntegrity:
         self.torque_bound = np.abs(transmission.j2pt) @ (friction * float(friction_margin))
         self.stats = IntegrityStats()
         # ---- preallocated state
-        self.debt_since = np.full(n, math.nan)  # wall time of the oldest owed request
+        m = n + 1 if slots is None else int(slots)
+        #: per slot (pucks, then MODE): wall send times of the requests whose reply is owed,
+        #: oldest first
+        self.owed: list[list[float]] = [[] for _ in range(m)]
         self.acc_counts = np.zeros(n)  # last accepted count per motor
         self.acc_t = np.zeros(n)  # its time
         self.acc_tick = np.zeros(n)  # its tick
@@ -166,6 +175,7 @@ class ReadingIntegrity:
         self._same = np.zeros(n, dtype=bool)
         self._push = np.zeros(n, dtype=bool)
         self._moved = np.zeros(n, dtype=bool)
+        self.fresh = np.zeros(m, dtype=bool)
         self._ok = np.zeros(n, dtype=bool)
         #: motors with a fresh, accepted sample in the last :meth:`check_positions`
         self.accepted = self._ok
@@ -179,19 +189,126 @@ class ReadingIntegrity:
         self.still[:] = 0
         self._stuck_live = False
         self.rejected_streak = 0
-        self.debt_since[:] = math.nan
+        for o in self.owed:
+            o.clear()
 
     # ------------------------------------------------------------------ late replies
 
     def has_debt(self) -> bool:
-        return not np.isnan(self.debt_since).all()
+        return any(self.owed)
+
+    def owed_counts(self) -> list[int]:
+        return [len(o) for o in self.owed]
+
+    def pay(self, slot: int, frames: int) -> int:
+        """``frames`` arrived on ``slot`` and answer its oldest owed requests; returns the surplus."""
+        o = self.owed[slot]
+        paid = min(len(o), frames)
+        del o[:paid]
+        self.stats.late += paid
+        return frames - paid
 
     def write_off(self, now_wall: float) -> None:
-        """Give up owed replies older than the horizon."""
-        old = (now_wall - self.debt_since) > self.late_horizon  # NaN compares False
-        if old.any():
-            self.stats.written_off += int(old.sum())
-            self.debt_since[old] = math.nan
+        """Give up owed replies whose request is older than the horizon."""
+        h = self.late_horizon
+        for o in self.owed:
+            while o and now_wall - o[0] > h:
+                del o[0]
+                self.stats.written_off += 1
+
+    def settle(self, got: list[int], t_send: float) -> None:
+        """A tick without debts: slots that got nothing owe this tick's reply, unless FIFO says
+        it is lost (a later slot delivered). Surplus frames are counted by the caller.
+
+        Parameters
+        ----------
+        got : list of int
+            1 if the slot received its reply this tick, else 0.
+        t_send : float
+            Wall time the tick's request went out.
+        """
+        last_fresh = -1
+        for s_, k in enumerate(got):
+            self.fresh[s_] = bool(k)
+            if k:
+                last_fresh = s_
+        for s_, k in enumerate(got):
+            if not k:
+                if s_ < last_fresh:
+                    self.stats.written_off += 1
+                else:
+                    self.owed[s_].append(t_send)
+
+    def settle_frames(self, frames: list, t_send: float) -> list:
+        """A tick with debts: decide per slot which frame (if any) answers this tick.
+
+        Parameters
+        ----------
+        frames : list of list of can.Message
+            Per slot, the frames received this tick in arrival order (``len(owed) + 1`` were
+            asked for).
+        t_send : float
+            Wall time the tick's request went out.
+
+        Returns
+        -------
+        list
+            Per slot, the frame of this tick or None. :attr:`owed` and :attr:`fresh` are
+            updated.
+
+        Notes
+        -----
+        A slot that delivered more frames than it owed has its own reply after the owed ones
+        (*certain*). Frames of other slots are ordered against the certain ones by their
+        receive timestamps (FIFO): a late frame precedes every reply of this tick, a slot's
+        own reply follows the own replies of the slots before it. Once one certain reply came,
+        every older request is settled (arrived or lost).
+        """
+        st = self.stats
+        fresh = self.fresh
+        m = len(frames)
+        chosen: list = [None] * m
+        own_ts = [None] * m
+        for s_, got in enumerate(frames):
+            o = len(self.owed[s_])
+            if len(got) > o:
+                st.late += o
+                st.extra += len(got) - o - 1
+                chosen[s_] = got[o]
+                own_ts[s_] = got[o].timestamp
+                self.owed[s_].clear()
+        certain = [s_ for s_ in range(m) if own_ts[s_] is not None]
+        if not certain:  # no evidence: the frames pay the oldest debts
+            for s_, got in enumerate(frames):
+                st.extra += self.pay(s_, len(got))
+                self.owed[s_].append(t_send)
+                fresh[s_] = False
+            return chosen
+        for s_, got in enumerate(frames):
+            if chosen[s_] is not None:
+                fresh[s_] = True
+                continue
+            before = [own_ts[j] for j in certain if j < s_]
+            after_any = any(j > s_ for j in certain)
+            self.owed[s_].clear()  # older requests: settled by the certain reply
+            pick = None
+            if before:
+                t0 = min(before)
+                for idx, msg in enumerate(got):
+                    if msg.timestamp > t0:
+                        pick = idx
+                        break
+            if pick is not None:
+                chosen[s_] = got[pick]
+                st.late += pick
+                st.extra += len(got) - pick - 1
+                fresh[s_] = True
+            else:
+                st.late += len(got)
+                fresh[s_] = False
+                if not after_any:  # this tick's own reply may still be in flight
+                    self.owed[s_].append(t_send)
+        return chosen
 
     # ------------------------------------------------------------------ position jumps
 

@@ -279,11 +279,14 @@ class LowLevelWam:
         )
         self._armed = False  # safety seen ACTIVE since the last reset
         self.integrity = integrity if integrity is not None else ReadingIntegrity(
-            transmission, period=period, joint_limits=self.joint_limits)
+            transmission, period=period, joint_limits=self.joint_limits, slots=n + 1)
+        if safety is not None and hasattr(safety, "on_position_step"):
+            # a step announced to the safety module (IFAULT) is one for the jump check too
+            safety.on_position_step(self.integrity.reset_reference)
         self._counts_prev = np.zeros(n)
-        self._since_prev = np.full(n, _NAN)
-        self._unsolicited_seen = [0] * n
-        self._debtor_scratch = np.zeros(n, dtype=bool)
+        # reply slots in the order the bus delivers them: pucks 1..n, then the MODE reply
+        self._slot_keys = self._pos_keys + ((self._safety_key,) if self._safety_key else ())
+        self._unsolicited_seen = [0] * len(self._slot_keys)
 
     # ------------------------------------------------------------------ tick path
 
@@ -302,20 +305,19 @@ class LowLevelWam:
         self.integrity.stats.garbage += 1
         return False
 
-    def _settle_debts(self) -> bool:
+    def _settle_unsolicited(self) -> bool:
         """Before a tick's request: pay owed replies with frames that came while nobody waited.
 
-        Returns whether any reply is still owed (then the tick expects two frames from it).
+        Returns whether any reply is still owed (the tick then expects more frames from it).
         """
         ig = self.integrity
         unsolicited = self.dispatcher.unsolicited
-        since = ig.debt_since
-        for i, key in enumerate(self._pos_keys):
-            if since[i] == since[i]:  # not NaN: owed
-                seen = unsolicited.get(key, 0)
-                if seen > self._unsolicited_seen[i]:
-                    ig.stats.late += seen - self._unsolicited_seen[i]
-                    since[i] = _NAN
+        seen = self._unsolicited_seen
+        for s_, key in enumerate(self._slot_keys):
+            if ig.owed[s_]:
+                delta = unsolicited.get(key, 0) - seen[s_]
+                if delta > 0:
+                    ig.stats.extra += ig.pay(s_, delta)
         ig.write_off(time.monotonic())
         return ig.has_debt()
 
@@ -349,14 +351,13 @@ class LowLevelWam:
         poll = self.poll_safety
         d.drain()  # late replies queued since the last tick: routed now, to nobody
         needed = self._needed_safety if poll else self._needed_plain
-        debt = ig.has_debt() and self._settle_debts()
+        slots = self._slot_keys if poll else self._pos_keys
+        debt = ig.has_debt() and self._settle_unsolicited()
         if debt:
             needed = dict(needed)
-            since = ig.debt_since
-            for i, key in enumerate(self._pos_keys):
-                if since[i] == since[i]:
-                    needed[key] = 2
-            np.copyto(self._since_prev, since)
+            for s_, key in enumerate(slots):
+                if ig.owed[s_]:
+                    needed[key] = 1 + len(ig.owed[s_])
         w = d.expect(needed, match=self._match)
         t_send = time.monotonic()
         try:
@@ -375,46 +376,46 @@ class LowLevelWam:
         missing[:] = True
         index = self._index
         mode = None
-        n_late = 0
-        for key, got in frames.items():
-            if not got:
-                continue
+        late0 = ig.stats.late
+        if debt:
+            chosen = ig.settle_frames([frames.get(key, []) for key in slots], t_send)
+        else:
+            chosen = None
+        short = False
+        for s_, key in enumerate(slots):
+            if chosen is not None:
+                own = chosen[s_]
+                if own is None:
+                    continue
+            else:
+                got_k = frames[key]
+                if not got_k:
+                    short = True
+                    continue
+                own = got_k[0]
+                if len(got_k) > 1:
+                    ig.stats.extra += len(got_k) - 1
             if key == self._safety_key:
-                value = codec.decode_reply(bytes(got[-1].data), _MODE_ID)
+                value = codec.decode_reply(bytes(own.data), _MODE_ID)
                 if 0 <= value <= 2:
                     mode = value
                 else:
                     ig.stats.garbage += 1
                 continue
             i = index[key[0]]
-            k = len(got)
-            if debt and needed[key] == 2:
-                n_late += 1  # the first frame answers an earlier request
-                if k < 2:
-                    continue
-                own = got[1]
-                k -= 1
-            else:
-                own = got[0]
-            if k > 1:
-                ig.stats.extra += k - 1
             v = codec.decode_position(bytes(own.data))
             counts[i] = v if v.__class__ is int else v[0]
             missing[i] = False
+        if short:  # a reply missing: lost or in flight (FIFO decides, see integrity)
+            ig.settle([1 if frames[key] else 0 for key in slots], t_send)
         n_missing = int(missing.sum())
-        if n_late:
-            ig.stats.late += n_late
-        if n_missing or debt:
-            # a missing reply is owed from the oldest request still unanswered
-            since = ig.debt_since
-            if debt:
-                np.copyto(since, self._since_prev)
-            np.copyto(since, t_send, where=missing & np.isnan(since))
-            np.copyto(since, _NAN, where=~missing)
+        n_late = ig.stats.late - late0
+        if debt or short:
             unsolicited = d.unsolicited
-            for i, key in enumerate(self._pos_keys):
-                if missing[i]:
-                    self._unsolicited_seen[i] = unsolicited.get(key, 0)
+            owed = ig.owed
+            for s_, key in enumerate(slots):
+                if owed[s_]:
+                    self._unsolicited_seen[s_] = unsolicited.get(key, 0)
 
         tick = r.tick + 1
         n_rej = ig.check_positions(counts, missing, t, tick)
