@@ -27,7 +27,7 @@ from wamctl.control.apps import arm_estimator, arm_torque_limits
 from wamctl.errors import BusOffError, ConfigurationError, SafetyFault, SensorFault, WatchdogError
 from wamctl.puck import codec
 from wamctl.puck.ids import Group, can_id
-from wamctl.puck.properties import SAFETY_TABLE, MotorMode, SafetyMode
+from wamctl.puck.properties import MotorMode, SafetyMode
 from wamctl.robot import connect
 
 pytestmark = pytest.mark.timeout(180)
@@ -122,35 +122,33 @@ def test_late_replies_are_never_used_for_a_later_tick(robot_on, dyn):
     server, robot = robot_on(seed=12)
     wam = robot.wam
     truth = record_replies(server)
-    base = {}
+    g0 = wam.reading.tick  # updates (= GET P) the driver made before the recording began
     stale = []
     used = [0]
 
     def on_tick(st):
-        if st.tick == 1:
-            base.update({pid: len(v) - 1 for pid, v in truth.items()})  # reply of tick 0
         if st.tick == AT:
             server.faults.latency, server.faults.jitter = 0.0005, 0.003
         r = st.reading
+        j = r.tick - g0 - 1  # this update's GET P is the j-th the pucks answered since then
         for i, pid in enumerate(wam.ids):
-            if not r.missing[i] and base:
-                j = base[pid] + st.tick - 1
+            if not r.missing[i]:
                 used[0] += 1
                 if j >= len(truth[pid]):  # the puck has not even answered this tick's request
                     stale.append((st.tick, pid, "unanswered"))
                 elif int(r.counts[i]) != codec.decode_position(truth[pid][j]) and not r.rejected[i]:
-                    near = [codec.decode_position(x) for x in truth[pid][j - 2:j + 2]]
-                    stale.append((st.tick, pid, int(r.counts[i]), near, wam.integrity.owed_counts()))
+                    stale.append((st.tick, pid, int(r.counts[i]), wam.integrity.owed_counts()))
 
     runner = make_runner(wam, dyn, Push([1.5, 0, 0, 0, 0, 0, 0], at=0), reply_timeout=0.0015,
                          watchdog=Watchdog(max_missed=10**6, max_late=10**6), on_tick=on_tick)
     runner.run(ticks=AT + 400, timeout=120)
+    wam.safe_stop()
     st = wam.integrity.stats
     assert server.faults.delayed > 1000
     assert st.late > 300  # the replies that arrived after their tick
-    assert stale == []  # no reply was taken for a tick it did not answer
+    assert stale == [], (stale[:6], st.as_dict())  # no reply used for a tick it did not answer
     assert used[0] > 100  # and the check saw plenty of used replies
-    assert_arm_safe(server)  # the clean stop lowered everything
+    assert_arm_safe(server)
 
 
 def test_delayed_replies_trip_the_watchdog(robot_on, dyn):
@@ -242,6 +240,7 @@ def test_garbage_reply_of_every_length_never_reaches_the_controller(robot_on, dy
 
     runner = make_runner(wam, dyn, on_tick=on_tick)
     runner.run(ticks=AT + 50, timeout=120)
+    wam.safe_stop()
     st = wam.integrity.stats
     assert flag["done"] == 1
     if dlc in (3, 6):  # a valid length: decoded, then rejected as a jump
@@ -291,6 +290,7 @@ def test_error_frames_are_seen_and_the_run_goes_on(robot_on, dyn, kind):
     wam.dispatcher.on_event(lambda ev: seen.append((runner.state.tick, ev.kind)))
     runner = make_runner(wam, dyn, on_tick=at_tick(server, AT, lambda: server.faults.error_frame(kind)))
     runner.run(ticks=AT + 20, timeout=120)
+    wam.safe_stop()
     assert seen and seen[0][1] is BusEventKind(kind) and seen[0][0] <= AT + 2
     assert_arm_safe(server)
 
@@ -370,13 +370,15 @@ def test_control_thread_death_stops_the_arm(robot_on, dyn):
     assert_arm_safe(server)
 
 
-def test_a_clean_stop_leaves_the_safety_module_idle(robot_on, dyn):
+def test_a_safe_stop_lowers_the_safety_module_a_clean_end_does_not(robot_on, dyn):
     server, robot = robot_on(seed=37)
     runner = make_runner(robot.wam, dyn)
-    runner.run(ticks=50, timeout=60)
-    assert_arm_safe(server)
+    runner.run(ticks=50, timeout=60)  # clean end: arm IDLE, safety left ACTIVE for the next run
+    with server.lock:
+        assert server.arm_modes() == [MotorMode.IDLE] * 7
+        assert int(server.safety.values["MODE"]) == SafetyMode.ACTIVE
     report = robot.wam.safe_stop()
     assert report.ok and report.confirmed == list(range(1, 8))
     assert report.safety_mode == SafetyMode.IDLE
-    assert SAFETY_TABLE["MODE"].id == 8
-
+    assert_arm_safe(server)
+    assert "IDLE" in report.summary()

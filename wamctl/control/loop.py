@@ -12,7 +12,7 @@ One tick (ARCHITECTURE.md, "One control tick")::
     stats.record(...); watchdog.check(...)   # -> WatchdogError
 
 Any error in a tick puts the arm in a safe state first (:meth:`RobotIO.safe_stop`: zero
-torques, MODE IDLE) and is then raised to the caller: from :meth:`ManualRunner.step` at once,
+torques, MODE IDLE, the safety module lowered to IDLE) and is then raised to the caller: from :meth:`ManualRunner.step` at once,
 from :meth:`LoopRunner.join` / :meth:`LoopRunner.run` when the thread has ended. A clean
 :meth:`LoopRunner.stop` ends the run after the current tick and, with ``on_stop="idle"`` (the
 default), also puts the arm to IDLE (resistive braking): a stopped loop never leaves the arm
@@ -199,9 +199,23 @@ class _Engine:
             return exc
 
     def finish(self) -> None:
-        """Clean end of a run, according to ``on_stop``."""
+        """Clean end of a run, according to ``on_stop``.
+
+        ``"idle"`` puts the arm pucks in IDLE (``robot.idle_arm()`` when the robot io has it:
+        the safety module stays as it is, so the next run can follow at once) — a stop after
+        an error goes through :meth:`safe_stop`, which also lowers the safety module.
+        """
         if self.on_stop == "idle":
-            err = self.safe_stop()
+            idle = getattr(self.robot, "idle_arm", None)
+            if idle is None:
+                err = self.safe_stop()
+            else:
+                try:
+                    idle()
+                    self.stopped_safely = True
+                    err = None
+                except BaseException as exc:
+                    err = exc
             if err is not None:
                 raise err
         elif self.on_stop == "zero":

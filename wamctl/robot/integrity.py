@@ -12,8 +12,12 @@ dropped) and only the next one is taken for the tick itself. FIFO settles which 
 soon as a reply produced *after* it arrives: when puck *j* (or the MODE reply, which comes
 last) delivered this tick's reply, every frame produced before it — the replies of the
 pucks before *j* — has arrived or never will, so what those pucks still owe is written off
-as lost. Without such evidence (every reply late: a stalled peer) a debt is written off
-after ``late_horizon`` seconds. Frames already queued before a tick's request is sent are
+as lost. Without such evidence (every reply of a tick missing: a stalled peer, or a whole
+tick's replies lost) nothing is written off by default — the tick's frames pay the oldest
+debts, so after a stall the burst of old replies is dropped, and after a whole lost tick
+every later reply counts as late until the watchdog stops the arm (safe, if not kind);
+``late_horizon`` (seconds) writes such debts off instead, and a puck owes at most
+``max_owed`` replies. Frames already queued before a tick's request is sent are
 routed first (:meth:`wamctl.bus.Dispatcher.drain`): with nobody waiting they are
 unsolicited, and they pay debts too. Reading chosen: when a puck owes and delivers fewer
 frames than it owes plus one, they are all taken as late (a lost older reply then costs one
@@ -106,8 +110,11 @@ class ReadingIntegrity:
     period : float
         Control period [s]: the least time one tick can stand for.
     joint_limits : ndarray, shape (n, 2), optional
-    late_horizon : float
-        Seconds an owed reply is waited for, without FIFO evidence, before it is written off.
+    late_horizon : float or None
+        Seconds an owed reply is waited for, without FIFO evidence, before it is written off
+        (None: never; a stall longer than the horizon would let a late reply through).
+    max_owed : int
+        Owed replies kept per slot (older ones are written off).
     slots : int
         Reply slots tracked for lateness: the n arm pucks, plus one for the safety MODE reply.
     speed_margin : float
@@ -130,7 +137,8 @@ class ReadingIntegrity:
         *,
         period: float = 0.002,
         joint_limits=None,
-        late_horizon: float = 0.1,
+        late_horizon: float | None = None,
+        max_owed: int = 4096,
         slots: int | None = None,
         speed_margin: float = 1.5,
         count_margin: float = 8.0,
@@ -143,7 +151,8 @@ class ReadingIntegrity:
         self.n = n
         self.transmission = transmission
         self.period = float(period)
-        self.late_horizon = float(late_horizon)
+        self.late_horizon = None if late_horizon is None else float(late_horizon)
+        self.max_owed = int(max_owed)
         self.max_rejected = int(max_rejected)
         self.stuck_ticks = int(stuck_ticks)
         self.count_margin = float(count_margin)
@@ -212,7 +221,7 @@ class ReadingIntegrity:
         """Give up owed replies whose request is older than the horizon."""
         h = self.late_horizon
         for o in self.owed:
-            while o and now_wall - o[0] > h:
+            while o and (len(o) > self.max_owed or (h is not None and now_wall - o[0] > h)):
                 del o[0]
                 self.stats.written_off += 1
 

@@ -514,7 +514,12 @@ class LowLevelWam:
             report.problems.append(f"{what} not sent: {exc}")
         return False
 
-    def safe_stop(self, confirm_timeout: float = 0.05) -> StopReport:
+    def idle_arm(self, confirm_timeout: float = 0.05) -> StopReport:
+        """The clean end of a run: zero torques and MODE IDLE to the arm, confirmed; the safety
+        module is left as it is (a following run needs no new Shift+Activate)."""
+        return self.safe_stop(confirm_timeout, safety_idle=False)
+
+    def safe_stop(self, confirm_timeout: float = 0.05, *, safety_idle: bool = True) -> StopReport:
         """Best effort: zero torques, MODE IDLE to the arm and the safety module, confirm each.
 
         Never raises a WamError. Steps: zero torques to every torque group; MODE := IDLE to
@@ -523,7 +528,8 @@ class LowLevelWam:
         hears the host; then one GET MODE to group 4 and to the safety puck, answered by
         each puck after it processed the SETs (pucks handle frames in order). At most
         ``confirm_timeout`` seconds are spent waiting. While bus-off the frames are still
-        offered to the transport once.
+        offered to the transport once. ``safety_idle=False`` leaves the safety module alone
+        (:meth:`idle_arm`).
 
         Returns
         -------
@@ -542,7 +548,7 @@ class LowLevelWam:
         rep.sent &= self._send_stop(
             codec.make_set(int(Group.WAM), _MODE_ID, int(MotorMode.IDLE), group=True),
             "arm MODE IDLE", rep)
-        if self.safety is not None:
+        if self.safety is not None and safety_idle:
             rep.sent &= self._send_stop(
                 codec.make_set(self.safety.id, _MODE_ID, int(SafetyMode.IDLE)),
                 "safety MODE IDLE", rep)
@@ -576,11 +582,12 @@ class LowLevelWam:
                     rep.safety_mode = codec.decode_reply(bytes(frames[-1].data), _MODE_ID)
                 except WamError:
                     rep.safety_mode = None
-            if rep.safety_mode not in (SafetyMode.IDLE, SafetyMode.ESTOP):
+            if safety_idle and rep.safety_mode not in (SafetyMode.IDLE, SafetyMode.ESTOP):
                 rep.problems.append(
                     "safety module did not confirm IDLE" if rep.safety_mode is None
                     else f"safety module is still MODE {rep.safety_mode}")
-        self._armed = False
+        if safety_idle:
+            self._armed = False
         self.integrity.pause_stuck()
         for line in rep.problems:
             log.warning("safe_stop: %s", line)
