@@ -144,9 +144,9 @@ def test_late_replies_are_never_used_for_a_later_tick(robot_on, dyn):
     runner.run(ticks=AT + 400, timeout=120)
     wam.safe_stop()
     st = wam.integrity.stats
+    assert stale == [], (stale[:6], st.as_dict())  # no reply used for a tick it did not answer
     assert server.faults.delayed > 1000
     assert st.late > 300  # the replies that arrived after their tick
-    assert stale == [], (stale[:6], st.as_dict())  # no reply used for a tick it did not answer
     assert used[0] > 100  # and the check saw plenty of used replies
     assert_arm_safe(server)
 
