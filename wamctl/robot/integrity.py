@@ -185,6 +185,13 @@ class ReadingIntegrity:
         self._push = np.zeros(n, dtype=bool)
         self._moved = np.zeros(n, dtype=bool)
         self.fresh = np.zeros(m, dtype=bool)
+        # fast path: every motor accepted in the last tick, time step within 1.5 periods
+        self._all_fresh = False
+        self._t_last = 0.0
+        self._tick_last = 0
+        self._fast_dt = 1.5 * self.period
+        self._bound_fast = self.count_speed * self._fast_dt + self.count_margin
+        self._still_any = False
         self._ok = np.zeros(n, dtype=bool)
         #: motors with a fresh, accepted sample in the last :meth:`check_positions`
         self.accepted = self._ok
@@ -197,6 +204,7 @@ class ReadingIntegrity:
         self.have_ref[:] = False
         self.still[:] = 0
         self._stuck_live = False
+        self._all_fresh = False
         self.rejected_streak = 0
         for o in self.owed:
             o.clear()
@@ -344,19 +352,35 @@ class ReadingIntegrity:
             ``max_rejected`` ticks in a row with a rejected sample (code "jump").
         """
         rej = self.rejected
-        have = self.have_ref
-        dt = self._dt
-        np.subtract(t, self.acc_t, out=dt)
-        np.maximum(dt, (tick - self.acc_tick) * self.period, out=dt)
-        bound = self._bound
-        np.multiply(self.count_speed, dt, out=bound)
-        bound += self.count_margin
         tmp = self._tmp
+        ok = self._ok
+        dt = t - self._t_last
+        if self._all_fresh and dt <= self._fast_dt and not missing.any():
+            # every motor was accepted last tick and answered now: one scalar time step
+            np.subtract(counts, self.acc_counts, out=tmp)
+            np.abs(tmp, out=tmp)
+            np.greater(tmp, self._bound_fast, out=rej)
+            if not rej.any():
+                ok.fill(True)
+                np.copyto(self.acc_counts, counts)
+                self._t_last = t
+                self._tick_last = tick
+                self.rejected_streak = 0
+                return 0
+        have = self.have_ref
+        if self._all_fresh:  # the fast path kept only the scalar time: bring it back
+            self.acc_t[:] = self._t_last
+            self.acc_tick[:] = self._tick_last
+        dtv = self._dt
+        np.subtract(t, self.acc_t, out=dtv)
+        np.maximum(dtv, (tick - self.acc_tick) * self.period, out=dtv)
+        bound = self._bound
+        np.multiply(self.count_speed, dtv, out=bound)
+        bound += self.count_margin
         np.subtract(counts, self.acc_counts, out=tmp)
         np.abs(tmp, out=tmp)
         np.greater(tmp, bound, out=rej)
         rej &= have
-        ok = self._ok
         np.logical_not(missing, out=ok)
         rej &= ok
         n_rej = int(rej.sum()) if rej.any() else 0
@@ -367,18 +391,22 @@ class ReadingIntegrity:
             if self.rejected_streak >= self.max_rejected:
                 bad = [int(i) + 1 for i in np.flatnonzero(rej)]
                 self.rejected_streak = 0
+                self._all_fresh = False
                 raise SensorFault(
                     f"position of puck(s) {bad} jumped beyond the motor's no-load speed "
                     f"{self.max_rejected} ticks in a row; arm stopped", code="jump",
                     puck=bad[0] if len(bad) == 1 else None)
+            ok &= ~rej
         else:
             self.rejected_streak = 0
-        if n_rej:
-            ok &= ~rej
         np.copyto(self.acc_counts, counts, where=ok)
         np.copyto(self.acc_t, t, where=ok)
         np.copyto(self.acc_tick, tick, where=ok)
         have |= ok
+        self._all_fresh = bool(ok.all())
+        if self._all_fresh:
+            self._t_last = t
+            self._tick_last = tick
         return n_rej
 
     # ------------------------------------------------------------------ stuck encoders
@@ -414,20 +442,32 @@ class ReadingIntegrity:
             return
         same = self._same
         np.equal(prev_counts, counts, out=same)
+        all_ok = self._all_fresh
+        if not all_ok:
+            same &= accepted
+        if not same.any():  # every motor moved: they all rest at the torque of now
+            np.copyto(self.rest_torque, puck_torque)
+            if self._still_any:
+                self.still[:] = 0
+                self._still_any = False
+            return
         moved = self._moved
         np.logical_not(same, out=moved)
-        moved &= accepted
-        if moved.any():
-            self.rest_torque[moved] = puck_torque[moved]
-            self.still[moved] = 0
+        if not all_ok:
+            moved &= accepted
+        np.copyto(self.rest_torque, puck_torque, where=moved)
         push = self._push
         tmp = self._tmp
         np.subtract(puck_torque, self.rest_torque, out=tmp)
         np.abs(tmp, out=tmp)
         np.greater(tmp, self.torque_bound, out=push)
         push &= same
-        push &= accepted
-        if self.joint_limits is not None and push.any():
+        if not push.any():
+            if self._still_any:
+                self.still[:] = 0
+                self._still_any = False
+            return
+        if self.joint_limits is not None:
             lo = self.joint_limits[:, 0] + self.limit_margin
             hi = self.joint_limits[:, 1] - self.limit_margin
             inside = (q > lo) & (q < hi)
@@ -436,6 +476,7 @@ class ReadingIntegrity:
             push &= ~at_stop
         self.still += push
         self.still *= push
+        self._still_any = bool(push.any())
         worst = int(self.still.argmax())
         if self.still[worst] >= self.stuck_ticks:
             self.stats.stuck += 1
