@@ -17,6 +17,8 @@ torque (and the safety module IDLE or ESTOP).
 
 from __future__ import annotations
 
+import time
+
 import can
 import numpy as np
 import pytest
@@ -279,7 +281,12 @@ def test_bus_off_stops_the_loop_and_the_arm(robot_on, dyn):
         runner.run(seconds=5.0, timeout=120)
     assert runner.state.tick <= AT + 2
     assert runner.stopped_safely
-    assert_arm_safe(server)  # the stop frames were still offered to the transport
+    # the stop frames were still offered to the transport; nothing confirms them while
+    # bus-off, so give the emulator's receive thread the time to handle them
+    deadline = time.monotonic() + 5.0
+    while time.monotonic() < deadline and any(m != MotorMode.IDLE for m in server.arm_modes()):
+        time.sleep(0.01)
+    assert_arm_safe(server)
 
 
 @pytest.mark.parametrize("kind", ["error_passive", "error_warning"])

@@ -57,7 +57,6 @@ _SAFETY_REPLY_ID = can_id(SAFETY_ID, int(Group.OTHER), group=True)  # 0x546
 _MODE_ID = 8
 _STAT_ID = 5
 _MODE_REPLY = 0x80 | _MODE_ID
-_NAN = math.nan
 
 
 @dataclass
