@@ -24,9 +24,6 @@ CASES = {
 
 @pytest.mark.parametrize("hand", [True, False])
 @pytest.mark.parametrize("kind", sorted(CASES))
-@pytest.mark.xfail(strict=True, raises=(ValueError, SyntaxError, OSError), reason=(
-    "wamctl/dynamics/wam.py (not this branch's file) lets the parser's ValueError / "
-    "ParseError / UnicodeDecodeError out and does not name the file; merge note in the report"))
 def test_urdf_loader_gives_a_typed_error_naming_the_file(tmp_path, kind, hand):
     from wamctl.dynamics import WamDynamics
 

@@ -77,6 +77,7 @@ from wamctl.errors import (
     ControlError,
     DiscoveryError,
     SafetyFault,
+    SensorFault,
     UnsupportedPropertyError,
     WamError,
     WatchdogError,
@@ -163,7 +164,8 @@ def exit_code_for(exc: BaseException) -> int:
     """The documented exit code for an exception that ended a command.
 
     ``ConfigurationError`` and ``UnsupportedPropertyError`` → 2 (the request cannot work as
-    given); ``SafetyFault``, ``WatchdogError``, ``ControlError`` → 4 (the arm was stopped);
+    given); ``SafetyFault``, ``WatchdogError``, ``ControlError``, ``SensorFault`` → 4 (the arm
+was stopped);
     any other :class:`WamError` → 3; ``KeyboardInterrupt`` → 130; ``BrokenPipeError`` → 141;
     any other ``OSError`` (a file that cannot be written) → 1.
     """
@@ -178,7 +180,7 @@ def exit_code_for(exc: BaseException) -> int:
         return EXIT_ROBOT
     if isinstance(exc, (ConfigurationError, UnsupportedPropertyError)):
         return EXIT_USAGE
-    if isinstance(exc, (SafetyFault, WatchdogError, ControlError)):
+    if isinstance(exc, (SafetyFault, WatchdogError, ControlError, SensorFault)):
         return EXIT_SAFETY
     if isinstance(exc, WamError):
         return EXIT_ROBOT

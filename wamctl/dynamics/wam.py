@@ -77,14 +77,24 @@ class WamDynamics:
                  payload_com: Any = None, hand: bool = True, hand_q: Any = None,
                  gravity: Any = (0.0, 0.0, -9.81)) -> None:
         path = Path(urdf) if urdf is not None else urdf_path()
-        text = path.read_text()
+        try:
+            text = path.read_text()
+            root = ET.fromstring(text)  # a malformed file fails here, with the line
+        except FileNotFoundError:
+            raise ConfigurationError(f"URDF {path}: file not found") from None
+        except (OSError, UnicodeDecodeError, ET.ParseError) as exc:
+            raise ConfigurationError(f"URDF {path}: cannot be read as XML ({exc})") from exc
+        if root.tag != "robot":
+            raise ConfigurationError(f"URDF {path}: the root element is <{root.tag}>, not <robot>")
         if not hand:
-            root = ET.fromstring(text)
             for el in list(root):
                 if el.tag in ("link", "joint") and el.get("name", "").startswith("bhand_"):
                     root.remove(el)
             text = ET.tostring(root, encoding="unicode")
-        self._full = pin.buildModelFromXML(text)
+        try:
+            self._full = pin.buildModelFromXML(text)
+        except (ValueError, RuntimeError) as exc:
+            raise ConfigurationError(f"URDF {path}: Pinocchio cannot build it ({exc})") from exc
         for n in C.ARM_JOINT_NAMES:
             if not self._full.existJointName(n):
                 raise ConfigurationError(f"URDF {path} has no joint {n!r}")
