@@ -103,7 +103,7 @@ def test_pendant_and_status_over_the_control_interface(sim_process, capsys):
 def test_no_simulator_and_a_busy_port_are_one_line(sim_process, capsys):
     port = free_port()
     capsys.readouterr()
-    assert main(["sim", "status", "--port", str(port)]) == 2
+    assert main(["sim", "status", "--port", str(port)]) == 3  # a bus error: nobody listens
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "no simulator on 127.0.0.1" in err
     sp = sim_process("--lockstep")
@@ -113,7 +113,7 @@ def test_no_simulator_and_a_busy_port_are_one_line(sim_process, capsys):
     )
     assert busy.returncode == 2
     assert len(busy.stderr.strip().splitlines()) == 1
-    assert "port busy" in busy.stderr
+    assert "already in use" in busy.stderr  # the CLI checks the port before it starts
 
 
 @pytest.mark.slow
@@ -196,5 +196,5 @@ def test_no_press_names_the_pendant_command(sim_process, capsys):
     sp = sim_process("--lockstep", "--auto-activate", "off")
     rc, out = _cli(capsys, "gravity-comp", "--bus", sp.spec, "--lockstep", "--seconds", "1",
                    "--json", "--activate-timeout", "1")
-    assert rc == 2 and out["error"] == "SafetyFault"
+    assert rc == 4 and out["error"] == "SafetyFault"  # the documented safety-fault exit
     assert f"wamctl sim pendant activate --port {sp.info['port']}" in out["message"]

@@ -110,3 +110,11 @@ def bring_up(args: argparse.Namespace, session: Any, period: float) -> ArmContex
     }
     return ArmContext(robot=robot, wam=wam, hand=robot.hand, dynamics=dyn, clock=clock,
                       period=period, lockstep=lockstep, metadata=meta)
+
+
+def end_of_command(ctx: ArmContext) -> str:
+    """The command is over: the arm and the safety module to IDLE, confirmed per puck (the
+    next command starts with Shift+Activate, as a session on the robot does). Returns the
+    stop report's one-line summary."""
+    report = ctx.wam.safe_stop()
+    return report.summary() if hasattr(report, "summary") else "arm stopped"

@@ -137,6 +137,9 @@ def run(args: argparse.Namespace) -> int:
             if hint is None:
                 raise
             raise SafetyFault(f"{exc}; {hint}", code=exc.code) from exc
+        # the command is over: the arm and the safety module go to IDLE (the next command
+        # starts with Shift+Activate, as a session on the robot does)
+        stop = wam.safe_stop()
         total = time.perf_counter() - t0
         if result["interrupted"]:
             session.stop_guarded()  # the loop already went IDLE; confirm it for the final line
@@ -166,6 +169,7 @@ def run(args: argparse.Namespace) -> int:
         "tool_drift_final_m": result["tool_drift_final_m"],
         "saturated_ticks": result["saturated_ticks"],
         "interrupted": result["interrupted"],
+        "arm_stop": stop.summary(),
         "wall_s": total,
         "loop_wall_s": result.get("wall_s"),
         "cpu_us_per_tick": result.get("cpu_us_per_tick"),

@@ -18,7 +18,12 @@ import argparse
 import math
 from pathlib import Path
 
-from wamctl.cli.arm_session import add_loop_arguments, bring_up, check_loop_arguments
+from wamctl.cli.arm_session import (
+    add_loop_arguments,
+    bring_up,
+    check_loop_arguments,
+    end_of_command,
+)
 from wamctl.cli.common import add_bus_arguments, bus_session, emit
 from wamctl.cli.discover import add_wake_argument
 from wamctl.errors import ConfigurationError
@@ -97,6 +102,7 @@ def run(args: argparse.Namespace) -> int:
                           activate_timeout=args.activate_timeout)
         holder["runner"] = session.runner
         summary = session.run()
+        stopped = end_of_command(ctx)
     st = play.status()
     payload = {"skill": str(args.skill), "done": st["done"], "sequence": st["sequence"],
                "switches": [{"t_s": round(s.t, 3), "mp": str(s.label),
@@ -104,9 +110,9 @@ def run(args: argparse.Namespace) -> int:
                             for s in play.block.switches],
                "ticks": summary.get("ticks"), "late_ticks": summary.get("late_ticks"),
                "missed_replies": summary.get("missed_replies"),
-               "interrupted": summary.get("interrupted"), "arm": "idle"}
+               "interrupted": summary.get("interrupted"), "arm": "idle", "arm_stop": stopped}
     text = (f"skill {'done' if st['done'] else 'not finished'}: "
-            f"{' → '.join(st['sequence']) or '(no MP ran)'}\narm stopped (IDLE)")
+            f"{' → '.join(st['sequence']) or '(no MP ran)'}\n{stopped}")
     emit(args, payload, text)
     return 130 if summary.get("interrupted") else 0
 

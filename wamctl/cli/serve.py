@@ -22,7 +22,12 @@ import threading
 from pathlib import Path
 from typing import Any
 
-from wamctl.cli.arm_session import add_loop_arguments, bring_up, check_loop_arguments
+from wamctl.cli.arm_session import (
+    add_loop_arguments,
+    bring_up,
+    check_loop_arguments,
+    end_of_command,
+)
 from wamctl.cli.common import add_bus_arguments, bus_session, emit
 from wamctl.cli.discover import add_wake_argument
 from wamctl.errors import WamError
@@ -132,7 +137,8 @@ def run(args: argparse.Namespace) -> int:
                           socket_path=args.socket, activate_timeout=args.activate_timeout)
         daemon.session = session
         summary = session.run()
+        stopped = end_of_command(ctx)
     emit(args, {"modes": daemon.history, "ticks": summary.get("ticks"),
-                "interrupted": summary.get("interrupted"), "arm": "idle"},
-         f"served {summary.get('ticks')} ticks; modes {daemon.history}\narm stopped (IDLE)")
+                "interrupted": summary.get("interrupted"), "arm": "idle", "arm_stop": stopped},
+         f"served {summary.get('ticks')} ticks; modes {daemon.history}\n{stopped}")
     return 130 if summary.get("interrupted") else 0

@@ -22,7 +22,12 @@ from __future__ import annotations
 import argparse
 import sys
 
-from wamctl.cli.arm_session import add_loop_arguments, bring_up, check_loop_arguments
+from wamctl.cli.arm_session import (
+    add_loop_arguments,
+    bring_up,
+    check_loop_arguments,
+    end_of_command,
+)
 from wamctl.cli.common import add_bus_arguments, bus_session, emit
 from wamctl.cli.discover import add_wake_argument
 
@@ -119,13 +124,14 @@ def run(args: argparse.Namespace) -> int:
                 keys.stop()
             if status is not None:
                 status.stop()
+        stopped = end_of_command(ctx)
     files = [str(p) for p in teach.files]
     payload = {"files": files, "demonstrations": len(files), "ticks": summary.get("ticks"),
                "late_ticks": summary.get("late_ticks"),
                "missed_replies": summary.get("missed_replies"),
-               "interrupted": summary.get("interrupted"), "arm": "idle"}
+               "interrupted": summary.get("interrupted"), "arm": "idle", "arm_stop": stopped}
     text = (f"{len(files)} demonstration(s) recorded" + "".join(f"\n  {f}" for f in files)
-            + "\narm stopped (IDLE)")
+            + f"\n{stopped}")
     emit(args, payload, text)
     return 130 if summary.get("interrupted") else 0
 
