@@ -11,7 +11,8 @@ from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["TRACKED", "RemoteBridge", "SimServer", "scene_names", "sim_module", "sim_tracker"]
+# SimServer and RemoteBridge are lazy re-exports (module __getattr__ below)
+__all__ = ["TRACKED", "RemoteBridge", "SimServer", "scene_names", "sim_module", "sim_tracker"]  # noqa: F822
 
 
 def sim_module(name: str) -> Any:

@@ -11,7 +11,6 @@ import json
 from contextlib import redirect_stdout
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from wamctl.cli.main import main

@@ -38,8 +38,8 @@ def _teach(arm, out, lib, n=3):
     x0 = world.body_pose("wam_tool")[:3, 3].copy()
     legs = []
     for _ in range(n):
-        up = x0 + [0.0, 0.0, 0.12] + rng.normal(0, 0.005, 3)
-        side = up + [0.0, 0.12, 0.0] + rng.normal(0, 0.005, 3)
+        up = x0 + np.array([0.0, 0.0, 0.12]) + rng.normal(0, 0.005, 3)
+        side = up + np.array([0.0, 0.12, 0.0]) + rng.normal(0, 0.005, 3)
         legs.append((up, side, rng.uniform(0.75, 0.95)))
     ticks = 600
 

@@ -28,9 +28,9 @@ space = "tool_position"
 
 
 def test_teach_then_play_in_one_loop_without_a_tick_without_torques(arm, tmp_path):
+    from learning import Skill
     from tests.apps.test_play import LIB as PLAY_LIB
     from tests.apps.test_play import _demos
-    from learning import Skill
     from wamctl.playback.train import save_trained_skill
 
     skill_path = tmp_path / "s.npz"

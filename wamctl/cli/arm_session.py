@@ -76,13 +76,12 @@ class ArmContext:
 def bring_up(args: argparse.Namespace, session: Any, period: float) -> ArmContext:
     """Connect, check, and build dynamics, clock and recording metadata."""
     from wamctl import __version__
+    from wamctl.cli import common as C
     from wamctl.cli.discover import wake_settle
     from wamctl.control import LockstepClock, RealTimeClock
     from wamctl.dynamics import WamDynamics
-    from wamctl.robot.connect import connect
-
-    from wamctl.cli import common as C
     from wamctl.errors import DiscoveryError
+    from wamctl.robot.connect import connect
 
     C.check_not_active(session.dispatcher, command=f"wamctl {getattr(args, 'command', '')}")
     robot = connect(session.dispatcher, hand=not getattr(args, "no_hand", False), ft=False,

@@ -20,7 +20,6 @@ way (nobody pushes it unless a script does, e.g. ``wamctl demo``).
 from __future__ import annotations
 
 import argparse
-import sys
 
 from wamctl.cli.arm_session import (
     add_loop_arguments,

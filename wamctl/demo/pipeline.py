@@ -39,9 +39,9 @@ import numpy as np
 
 from wamctl.control import LockstepClock
 from wamctl.control.apps import run_gravity_compensation
+from wamctl.dynamics.ik import tool_ik
 from wamctl.errors import ConfigurationError, ControlError
 from wamctl.mp_library import MPLibraryFile, load_library
-from wamctl.dynamics.ik import tool_ik
 from wamctl.playback.mode import JointMoveMode, PlayMode
 from wamctl.playback.train import load_trained_skill, save_trained_skill, train_skill
 from wamctl.puck.properties import MotorMode, SafetyMode

@@ -16,6 +16,7 @@ force terms from the file alone; :func:`load_trained_skill` reads it back.
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from os import PathLike
 from pathlib import Path
@@ -226,7 +227,7 @@ def _replay_accuracy(skill: Any, demo: Any) -> dict[str, Any]:
     pred = skill.runner().run(obs)
     labels = list(demo.labels)
     acc = float(np.mean([p == t for p, t in zip(pred, labels, strict=True)]))
-    seq = [pred[0]] + [b for a, b in zip(pred, pred[1:], strict=False) if b != a]
+    seq = [pred[0]] + [b for a, b in itertools.pairwise(pred) if b != a]
     return {"demonstration": demo.name, "accuracy": acc,
             "sequence": [str(s) for s in seq],
             "sequence_ok": seq == list(demo.label_sequence())}
