@@ -98,9 +98,12 @@ class Daemon:
         if not isinstance(cmd.get("library"), str) or not isinstance(cmd.get("out"), str):
             return refuse('teach needs "library" (a TOML path) and "out" (a directory)')
         lib = load_library(cmd["library"])
+        from wamctl.cli.teach import _writer_factory
+
         mode = TeachMode(self.ctx.dynamics, lib, Path(cmd["out"]), hand=self.ctx.hand,
                          dispatcher=self.dispatcher,
-                         metadata={**self.ctx.metadata, "library_file": cmd["library"]})
+                         metadata={**self.ctx.metadata, "library_file": cmd["library"]},
+                         writer_factory=_writer_factory(self.ctx.lockstep))
         return self._swap(mode)
 
     def _play(self, cmd: dict[str, Any]) -> dict[str, Any]:

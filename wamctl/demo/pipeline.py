@@ -27,6 +27,7 @@ Nothing here prints; progress goes to ``report(step, partial_result)``.
 
 from __future__ import annotations
 
+import functools
 import tempfile
 import time
 from collections.abc import Callable
@@ -45,6 +46,7 @@ from wamctl.mp_library import MPLibraryFile, load_library
 from wamctl.playback.mode import JointMoveMode, PlayMode
 from wamctl.playback.train import load_trained_skill, save_trained_skill, train_skill
 from wamctl.puck.properties import MotorMode, SafetyMode
+from wamctl.record import RecordingWriter
 from wamctl.session.hand_init import HandInitMode
 from wamctl.session.modes import ModeSwitch
 from wamctl.session.runner import Session
@@ -231,7 +233,11 @@ def run_demo(dispatcher: Any, server: Any, *, options: DemoOptions | None = None
     task = demo_task(world.scene, library, opts.n_demos)
     meta = {"robot": {"kind": robot.kind, "pucks": out["pucks"]}, "scene": "pick_place",
             "seed": opts.seed, "teacher": "sim_bus.human.VirtualHuman"}
-    teach = TeachMode(dyn, library, rec_dir, hand=hand, dispatcher=dispatcher, metadata=meta)
+    # lockstep: a full recorder ring waits for the writer process (simulated time waits too)
+    # instead of dropping records
+    writer = functools.partial(RecordingWriter, when_full="wait")
+    teach = TeachMode(dyn, library, rec_dir, hand=hand, dispatcher=dispatcher, metadata=meta,
+                      writer_factory=writer)
     switch = ModeSwitch(teach)
     # the arm starts folded in its home pose: it is brought to the task's start first (not a
     # demonstration: nothing is recorded), then floats in gravity compensation for the human

@@ -19,8 +19,9 @@ What a demonstration records (topics of :mod:`wamctl.record`): per tick the join
 dq and the commanded τ) and the tool pose (forward kinematics of the measured q); the hand's
 finger angles and strain gauges every ``hand_every`` ticks (one GET each, alternating, from
 the control thread after the tick's torques); each MP switch at the tick it took effect;
-events (start, stop, hand commands); every CAN frame through the dispatcher's tap; tracked
-object poses when a tracker is given.
+events (start, stop, hand commands); every CAN frame through the dispatcher's tap (stamped
+with the control time of the last completed tick: a tick's replies carry the previous tick's
+time); tracked object poses when a tracker is given.
 """
 
 from __future__ import annotations
