@@ -1,7 +1,8 @@
 """``wamctl demo`` end to end: the virtual human teaches in teach mode, the skill is learned
 from the MCAP files and played; the scene's ground truth says the cube was moved to B.
 
-One quick run (3 demonstrations, in-process lockstep simulator) is shared by the tests.
+One run (the default: 4 demonstrations, seed 0, in-process lockstep simulator) is shared by
+the tests.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ def demo(tmp_path_factory):
     out_dir = tmp_path_factory.mktemp("demo")
     buf = io.StringIO()
     with redirect_stdout(buf):
-        code = main(["demo", "--quick", "--json", "--seed", "0", "--out", str(out_dir)])
+        code = main(["demo", "--json", "--seed", "0", "--out", str(out_dir)])
     lines = [ln for ln in buf.getvalue().splitlines() if ln.strip()]
     assert len(lines) == 1, "--json prints exactly one line"
     return code, json.loads(lines[0]), out_dir
@@ -35,7 +36,7 @@ def test_the_documented_fields_and_files(demo):
     for key in ("recordings", "skill", "sequence_ok", "object_final_error_m", "robot",
                 "gravity_comp", "teach", "learn", "play", "judge", "loop", "timings"):
         assert key in r, key
-    assert len(r["recordings"]) == 3
+    assert len(r["recordings"]) == 4
     for f in r["recordings"]:
         assert Path(f).is_file() and Path(f).parent.parent == out_dir
     assert Path(r["skill"]).is_file()

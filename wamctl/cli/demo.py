@@ -15,7 +15,7 @@ other side of the CAN protocol:
 It prints where the files are. ``--json`` prints one object with ``recordings`` (MCAP
 paths), ``skill`` (path), ``sequence_ok`` (the reproduced MP sequence is the taught one),
 ``object_final_error_m`` (ground-truth distance of the cube from its taught goal), and the
-details of every step. ``--quick`` teaches 3 demonstrations instead of 4. With the same
+details of every step. ``--quick`` skips the leave-one-out accuracy (four more fits). With the same
 ``--seed`` two runs give the same numbers. Exit code 0 when the sequence is right and the
 cube is within 5 cm of its goal, 1 otherwise.
 """
@@ -42,10 +42,10 @@ def register(subparsers) -> None:
         "demo", help="simulated WAM: teach by pushing → learn → play, end to end",
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--quick", action="store_true", help="3 demonstrations instead of 4")
+    p.add_argument("--quick", action="store_true", help="skip the leave-one-out accuracy")
     p.add_argument("--demos", type=C.int_in(2, 100, name="demonstrations"), default=None,
                    metavar="N",
-                   help="number of demonstrations (default 4, --quick 3)")
+                   help="number of demonstrations (default 4)")
     p.add_argument("--out", default=None, metavar="DIR",
                    help="directory for the recordings and the skill (default: a new temp dir)")
     p.add_argument("--classifier", default="svm", choices=("svm", "lr", "klr", "ivm", "gmm"))
@@ -98,11 +98,11 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigurationError("wamctl demo needs the lockstep simulator")
     if getattr(args, "no_hand", False):
         raise ConfigurationError("wamctl demo picks a cube: it needs the hand (drop --no-hand)")
-    n = args.demos if args.demos is not None else (3 if args.quick else 4)
+    n = args.demos if args.demos is not None else 4
     if args.out is not None:
         C.check_writable(args.out, what="--out", directory=True)  # before the long run
     opts = DemoOptions(n_demos=n, seed=args.seed, out_dir=args.out, graph=args.graph,
-                       classifier=args.classifier)
+                       classifier=args.classifier, loo=not args.quick)
 
     def say(step: str, out: dict[str, Any]) -> None:
         if not args.json:

@@ -89,6 +89,8 @@ class DemoOptions:
         Upper bound of the reproduction (simulated s).
     teach_timeout : float
         Upper bound of the teaching (simulated s).
+    loo : bool
+        Compute the leave-one-demonstration-out accuracy.
     """
 
     n_demos: int = 4
@@ -100,6 +102,7 @@ class DemoOptions:
     every: int = 5
     play_seconds: float = 60.0
     teach_timeout: float = 400.0
+    loo: bool = True
 
 
 class _Stats:
@@ -281,7 +284,7 @@ def run_demo(dispatcher: Any, server: Any, *, options: DemoOptions | None = None
 
     demos = [load_demonstration(f, every=opts.every, name=Path(f).stem) for f in files]
     skill, rep = train_skill(demos, library, graph=opts.graph, classifier=opts.classifier,
-                             seed=opts.seed)
+                             seed=opts.seed, loo=opts.loo)
     skill_path = out_dir / "pick_place_skill.npz"
     save_trained_skill(skill, skill_path, library, rep, overwrite=True)  # the run's own dir
     loaded, loaded_lib = load_trained_skill(skill_path)
