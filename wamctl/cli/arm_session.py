@@ -39,6 +39,32 @@ def add_loop_arguments(p: argparse.ArgumentParser) -> None:
                    help="the hand is already initialised: skip HI")
 
 
+def add_tracker_argument(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--tracker", choices=("sim",), default=None,
+                   help="object poses for the object:tracked channel: 'sim' = the simulated "
+                        "scene's magnetic tracker (with --sim --lockstep)")
+
+
+def make_tracker(args: argparse.Namespace, session: Any) -> Any:
+    """The tracker ``--tracker`` names (None without one)."""
+    if getattr(args, "tracker", None) != "sim":
+        return None
+    from wamctl.simulation import sim_tracker
+
+    return sim_tracker(session.server)
+
+
+def check_socket_path(path: str) -> None:
+    """A control socket can be created at ``path`` (its directory exists and is writable)."""
+    import os
+
+    d = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(d):
+        raise ConfigurationError(f"--socket {path!r}: directory {d!r} does not exist")
+    if not os.access(d, os.W_OK):
+        raise ConfigurationError(f"--socket {path!r}: directory {d!r} is not writable")
+
+
 def check_loop_arguments(args: argparse.Namespace) -> float:
     """Validate the loop options; returns the control period [s]."""
     rate = args.rate

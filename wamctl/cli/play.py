@@ -20,9 +20,12 @@ from pathlib import Path
 
 from wamctl.cli.arm_session import (
     add_loop_arguments,
+    add_tracker_argument,
     bring_up,
     check_loop_arguments,
+    check_socket_path,
     end_of_command,
+    make_tracker,
 )
 from wamctl.cli.common import add_bus_arguments, bus_session, emit
 from wamctl.cli.discover import add_wake_argument
@@ -45,9 +48,7 @@ def register(subparsers) -> None:
     p.add_argument("--here", action="store_true",
                    help="start from where the arm is (default: first move, in joint space, to "
                         "where the demonstrations began)")
-    p.add_argument("--tracker", choices=("sim",), default=None,
-                   help="object poses for the object:tracked channel: 'sim' = the simulated "
-                        "scene's magnetic tracker (with --sim --lockstep)")
+    add_tracker_argument(p)
     add_loop_arguments(p)
     add_wake_argument(p)
     add_bus_arguments(p)
@@ -70,17 +71,11 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigurationError(f"skill file {args.skill!r} not found")
     skill, library = load_trained_skill(args.skill)
     if args.socket is not None:
-        from wamctl.cli.teach import _check_socket_path
-
-        _check_socket_path(args.socket)
+        check_socket_path(args.socket)
     with bus_session(args) as bus:
         ctx = bring_up(args, bus, period)
         holder: dict = {}
-        tracker = None
-        if args.tracker == "sim":
-            from wamctl.simulation import sim_tracker
-
-            tracker = sim_tracker(bus.server)
+        tracker = make_tracker(args, bus)
         play = PlayMode(skill, ctx.dynamics, library=library, hand=ctx.hand, tracker=tracker,
                         autostart=not args.wait_start, final_hold=args.final_hold,
                         quit_when_done=not args.stay, max_seconds=args.seconds,

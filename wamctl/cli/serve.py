@@ -26,6 +26,7 @@ from wamctl.cli.arm_session import (
     add_loop_arguments,
     bring_up,
     check_loop_arguments,
+    check_socket_path,
     end_of_command,
 )
 from wamctl.cli.common import add_bus_arguments, bus_session, emit
@@ -122,13 +123,12 @@ class Daemon:
 
 
 def run(args: argparse.Namespace) -> int:
-    from wamctl.cli.teach import _check_socket_path
     from wamctl.session.hand_init import HandInitMode
     from wamctl.session.modes import HoldMode, ModeSwitch
     from wamctl.session.runner import Session
 
     period = check_loop_arguments(args)
-    _check_socket_path(args.socket)
+    check_socket_path(args.socket)
     with bus_session(args) as bus:
         ctx = bring_up(args, bus, period)
         hold = HoldMode(ctx.dynamics)

@@ -23,9 +23,12 @@ import argparse
 
 from wamctl.cli.arm_session import (
     add_loop_arguments,
+    add_tracker_argument,
     bring_up,
     check_loop_arguments,
+    check_socket_path,
     end_of_command,
+    make_tracker,
 )
 from wamctl.cli.common import add_bus_arguments, bus_session, emit
 from wamctl.cli.discover import add_wake_argument
@@ -43,9 +46,7 @@ def register(subparsers) -> None:
     p.add_argument("--socket", default=None, metavar="PATH", help="serve a control socket")
     p.add_argument("--prefix", default="demo", help="file name prefix (default demo)")
     p.add_argument("--no-keys", action="store_true", help="do not read keys from the terminal")
-    p.add_argument("--tracker", choices=("sim",), default=None,
-                   help="object poses for the object:tracked channel: 'sim' = the simulated "
-                        "scene's magnetic tracker (with --sim --lockstep)")
+    add_tracker_argument(p)
     add_loop_arguments(p)
     add_wake_argument(p)
     add_bus_arguments(p)
@@ -68,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
     out_dir = Path(args.out)
     check_writable_dir(out_dir)
     if args.socket is not None:
-        _check_socket_path(args.socket)
+        check_socket_path(args.socket)
 
     with bus_session(args) as bus:
         ctx = bring_up(args, bus, period)
@@ -80,11 +81,7 @@ def run(args: argparse.Namespace) -> int:
             if status is not None and kind in ("start", "stop"):
                 status.say(f"{kind}: {detail.get('file')}")
 
-        tracker = None
-        if args.tracker == "sim":
-            from wamctl.simulation import sim_tracker
-
-            tracker = sim_tracker(bus.server)
+        tracker = make_tracker(args, bus)
         teach = TeachMode(ctx.dynamics, library, out_dir, hand=ctx.hand,
                           dispatcher=bus.dispatcher, metadata=meta, on_event=on_event,
                           tracker=tracker, writer_factory=_writer_factory(ctx.lockstep))
@@ -143,16 +140,3 @@ def _writer_factory(lockstep: bool):
     from wamctl.record import RecordingWriter
 
     return functools.partial(RecordingWriter, when_full="wait") if lockstep else RecordingWriter
-
-
-def _check_socket_path(path: str) -> None:
-    import os
-
-    from wamctl.errors import ConfigurationError
-
-    d = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(d):
-        raise ConfigurationError(f"--socket {path!r}: directory {d!r} does not exist")
-    if not os.access(d, os.W_OK):
-        raise ConfigurationError(f"--socket {path!r}: directory {d!r} is not writable")
-
