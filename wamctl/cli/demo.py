@@ -7,7 +7,8 @@ other side of the CAN protocol:
 2. **teach**: the teach mode records MCAP demonstrations while the simulator's virtual human
    pushes the gravity-compensated arm inside the physics and presses the keys — the cube is
    grasped at A, carried and put down at B (goals perturbed, early switches, as people do);
-3. **learn** on those files (attractor goals, global sequence graph, SVM per node,
+3. **learn** on those files (attractor goals, global sequence graph, one classifier per node
+   — logistic regression by default,
    leave-one-out accuracy); the skill file is written and read back;
 4. **play**: the cube back at A, the loaded skill runs in the 500 Hz control loop;
 5. the scene's ground truth judges where the cube ended.
@@ -48,7 +49,10 @@ def register(subparsers) -> None:
                    help="number of demonstrations (default 4)")
     p.add_argument("--out", default=None, metavar="DIR",
                    help="directory for the recordings and the skill (default: a new temp dir)")
-    p.add_argument("--classifier", default="svm", choices=("svm", "lr", "klr", "ivm", "gmm"))
+    # logistic regression: with four demonstrations it reproduced the whole task for 2 of seeds
+    # 0-3 (SVM: 1 of 4), and for 3 of 4 from a fresh simulator (SVM: 2 of 4)
+    p.add_argument("--classifier", default="lr", choices=("svm", "lr", "klr", "ivm", "gmm"),
+                   help="transition classifier (default lr: see the README's figures)")
     p.add_argument("--graph", default="global", choices=("global", "local", "full"))
     add_wake_argument(p)
     add_bus_arguments(p, sim_default_lockstep=True)

@@ -98,7 +98,7 @@ class DemoOptions:
     out_dir: str | Path | None = None
     gravity_seconds: float = 2.0
     graph: str = "global"
-    classifier: str = "svm"
+    classifier: str = "lr"
     every: int = 5
     play_seconds: float = 60.0
     teach_timeout: float = 400.0
