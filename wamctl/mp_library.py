@@ -50,7 +50,7 @@ from __future__ import annotations
 
 import math
 import tomllib
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from os import PathLike
 from pathlib import Path
@@ -355,8 +355,3 @@ def _mp(entry: Any, source: str, index: int) -> LibraryMP:
     description = _string(entry.get("description", ""), source, name, "description")
     return LibraryMP(name=name, spaces=spaces, hand=hand, features=features, force=force,
                      torque=torque, gain=gain, goal_distance=gd, description=description)
-
-
-def library_from_names(names: Sequence[str], **common: Any) -> MPLibraryFile:
-    """A library of tool-position MPs with the given names (tests, quick scripts)."""
-    return MPLibraryFile(tuple(LibraryMP(n, ("tool_position",), **common) for n in names))

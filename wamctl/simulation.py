@@ -12,7 +12,7 @@ from __future__ import annotations
 from typing import Any
 
 # SimServer and RemoteBridge are lazy re-exports (module __getattr__ below)
-__all__ = ["TRACKED", "RemoteBridge", "SimServer", "scene_names", "sim_module", "sim_tracker"]  # noqa: F822
+__all__ = ["TRACKED", "RemoteBridge", "SimServer", "sim_module", "sim_tracker"]  # noqa: F822
 
 
 def sim_module(name: str) -> Any:
@@ -28,13 +28,6 @@ def __getattr__(name: str) -> Any:  # PEP 562: lazy re-exports
 
         return getattr(server, name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def scene_names() -> list[str]:
-    """Names of the simulator's scenes."""
-    from sim_bus.physics import scenes
-
-    return sorted(getattr(scenes, "SCENES", {}) or [])
 
 
 #: Name of the simulator's tracked object in observation channels (``object:tracked``).

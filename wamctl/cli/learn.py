@@ -43,17 +43,13 @@ def register(subparsers) -> None:
 
 
 def _check_output(path: Path, force: bool, what: str) -> None:
-    import os
+    from wamctl.cli import common as C
 
     if path.suffix == "":
         raise ConfigurationError(f"{what} {str(path)!r} has no file extension")
     if path.exists() and not force:
         raise ConfigurationError(f"{what} {str(path)!r} exists (use --force to overwrite)")
-    d = path.parent if str(path.parent) else Path(".")
-    if not d.is_dir():
-        raise ConfigurationError(f"{what} {str(path)!r}: directory {str(d)!r} does not exist")
-    if not os.access(d, os.W_OK):
-        raise ConfigurationError(f"{what} {str(path)!r}: directory {str(d)!r} is not writable")
+    C.check_writable(path, what=what)  # tried with a probe file, so it holds for root too
 
 
 def run(args: argparse.Namespace) -> int:

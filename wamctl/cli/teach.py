@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 
+from wamctl.cli import common as C
 from wamctl.cli.arm_session import (
     add_loop_arguments,
     add_tracker_argument,
@@ -59,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
     from wamctl.session.modes import ModeSwitch
     from wamctl.session.runner import Session
     from wamctl.teach.keys import KeyReader, StatusLine, key_command, key_help
-    from wamctl.teach.mode import TeachMode, check_writable_dir
+    from wamctl.teach.mode import TeachMode
 
     # everything a person can get wrong is checked before the arm is touched
     period = check_loop_arguments(args)
@@ -67,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     out_dir = Path(args.out)
-    check_writable_dir(out_dir)
+    C.check_writable(out_dir, what="--out", directory=True)  # tried, not guessed
     if args.socket is not None:
         check_socket_path(args.socket)
 

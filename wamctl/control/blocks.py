@@ -180,6 +180,11 @@ class JointHold(_DynBlock):
             self.goal[:] = state.q
         self.integral[:] = 0.0
 
+    def hold_here(self, state: ControlState) -> None:
+        """Hold the pose of this tick from now on (goal := q, no feed-forward, integral reset)."""
+        self.set_goal(state.q)
+        self.integral[:] = 0.0
+
     def _pid(self, state: ControlState) -> np.ndarray:
         np.subtract(self.goal, state.q, out=self.error)
         u, tmp = self._u, self._tmp
@@ -296,16 +301,15 @@ class TaskSpaceAttractor(_DynBlock):
     from joint limits inside ``limit_margin``. The effective Cartesian stiffness is
     ``D · gain``.
 
-    Task dimensions: position (3) and/or either the full orientation (3) or a single wrist
-    angle (joint 7, 1).
+    Task dimensions: position (3) and either the full orientation (3) or a single wrist
+    angle (joint 7, 1), or position only.
 
     Parameters
     ----------
     dynamics : WamDynamics
         Kinematics (``tool_pose``, ``jacobian``) and gravity.
-    position : array, shape (3,), or None
-        Goal tool position in ``frame`` (m); ``None``: the position is not controlled (an
-        orientation- or wrist-only MP, e.g. unscrewing).
+    position : array, shape (3,)
+        Goal tool position in ``frame`` (m).
     orientation : array, shape (3, 3), optional
         Goal tool orientation in ``frame``.
     wrist_angle : float, optional
@@ -336,7 +340,7 @@ class TaskSpaceAttractor(_DynBlock):
         self,
         dynamics: Any,
         *,
-        position: np.ndarray | None,
+        position: np.ndarray,
         orientation: np.ndarray | None = None,
         wrist_angle: float | None = None,
         frame: np.ndarray | Callable[[], np.ndarray] | None = None,
@@ -357,10 +361,7 @@ class TaskSpaceAttractor(_DynBlock):
         super().__init__(dynamics, n)
         if orientation is not None and wrist_angle is not None:
             raise ConfigurationError("give orientation or wrist_angle, not both")
-        if position is None and orientation is None and wrist_angle is None:
-            raise ConfigurationError("TaskSpaceAttractor needs a position, orientation or wrist goal")
-        self.goal_position = (
-            None if position is None else np.array(position, dtype=float).reshape(3))
+        self.goal_position = np.array(position, dtype=float).reshape(3)
         self.goal_orientation = (
             None if orientation is None else np.array(orientation, dtype=float).reshape(3, 3))
         self.wrist_angle = None if wrist_angle is None else float(wrist_angle)
@@ -369,18 +370,16 @@ class TaskSpaceAttractor(_DynBlock):
         self.max_speed = float(max_speed)
         self.max_angular_speed = float(max_angular_speed)
         n = self.n
-        has_pos = self.goal_position is not None
         has_rot = self.goal_orientation is not None
         has_wrist = self.wrist_angle is not None
-        self._p = 3 if has_pos else 0  # first row of the orientation / wrist part
-        rows = self._p + (3 if has_rot else 0) + (1 if has_wrist else 0)
+        rows = 3 + (3 if has_rot else 0) + (1 if has_wrist else 0)
         self.m = rows
         self.D = np.empty(rows)
-        self.D[: self._p] = damping
-        if has_rot:
-            self.D[self._p:] = angular_damping
-        if has_wrist:
-            self.D[self._p] = wrist_damping
+        self.D[:3] = damping
+        if self.goal_orientation is not None:
+            self.D[3:6] = angular_damping
+        if self.wrist_angle is not None:
+            self.D[3] = wrist_damping
         self.null_damping = float(null_damping)
         if joint_limits is None:
             from wamctl.models.config import JOINT_LIMITS
@@ -393,16 +392,16 @@ class TaskSpaceAttractor(_DynBlock):
         self.tolerance = float(tolerance)
         self._J = np.zeros((rows, n))
         self._err = np.zeros(rows)
-        self.position_error = np.inf if has_pos else 0.0
+        self.position_error = np.inf
         self.orientation_error = np.inf if (has_rot or has_wrist) else 0.0
 
     def goal_in_world(self) -> tuple[np.ndarray, np.ndarray | None]:
-        """Goal position (3,) or None and orientation (3, 3) or None, in the world frame."""
+        """Goal position (3,) and orientation (3, 3) or None, in the world frame."""
         F = self.frame() if callable(self.frame) else self.frame
         if F is None:
             return self.goal_position, self.goal_orientation
         F = np.asarray(F, dtype=float)
-        p = None if self.goal_position is None else F[:3, :3] @ self.goal_position + F[:3, 3]
+        p = F[:3, :3] @ self.goal_position + F[:3, 3]
         R = None if self.goal_orientation is None else F[:3, :3] @ self.goal_orientation
         return p, R
 
@@ -422,29 +421,27 @@ class TaskSpaceAttractor(_DynBlock):
         T = self._pose(q)
         Jfull = self._jacobian(q)
         p_goal, R_goal = self.goal_in_world()
-        J, err, o = self._J, self._err, self._p
-        if p_goal is not None:
-            J[:3] = Jfull[:3]
-            err[:3] = p_goal - T[:3, 3]
-            self.position_error = float(np.linalg.norm(err[:3]))
+        J, err = self._J, self._err
+        J[:3] = Jfull[:3]
+        err[:3] = p_goal - T[:3, 3]
+        self.position_error = float(np.linalg.norm(err[:3]))
         if R_goal is not None:
-            J[o:o + 3] = Jfull[3:6]
-            err[o:o + 3] = rotation_vector(R_goal @ T[:3, :3].T)
-            self.orientation_error = float(np.linalg.norm(err[o:o + 3]))
+            J[3:6] = Jfull[3:6]
+            err[3:6] = rotation_vector(R_goal @ T[:3, :3].T)
+            self.orientation_error = float(np.linalg.norm(err[3:6]))
         elif self.wrist_angle is not None:
-            J[o] = 0.0
-            J[o, self.n - 1] = 1.0
-            err[o] = self.wrist_angle - q[self.n - 1]
-            self.orientation_error = abs(float(err[o]))
+            J[3] = 0.0
+            J[3, self.n - 1] = 1.0
+            err[3] = self.wrist_angle - q[self.n - 1]
+            self.orientation_error = abs(float(err[3]))
         v = self.gain * err
-        if o:
-            s = float(np.linalg.norm(v[:3]))
-            if s > self.max_speed:
-                v[:3] *= self.max_speed / s
-        if self.m > o:
-            s = float(np.linalg.norm(v[o:]))
+        s = float(np.linalg.norm(v[:3]))
+        if s > self.max_speed:
+            v[:3] *= self.max_speed / s
+        if self.m > 3:
+            s = float(np.linalg.norm(v[3:]))
             if s > self.max_angular_speed:
-                v[o:] *= self.max_angular_speed / s
+                v[3:] *= self.max_angular_speed / s
         Jdq = J @ dq
         F = self.D * (v - Jdq)
         tau = J.T @ F

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["matrix_from_quaternion", "quaternion_from_matrix", "rotation_vector", "same_hemisphere"]
+__all__ = ["matrix_from_quaternion", "quaternion_from_matrix", "rotation_vector"]
 
 
 def quaternion_from_matrix(R: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
@@ -57,13 +57,6 @@ def matrix_from_quaternion(q: np.ndarray) -> np.ndarray:
         [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
         [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
     ])
-
-
-def same_hemisphere(q: np.ndarray, reference: np.ndarray) -> np.ndarray:
-    """``q`` or ``-q`` (in place), whichever is closer to ``reference`` (continuity of a series)."""
-    if float(np.dot(q, reference)) < 0.0:
-        np.negative(q, out=q)
-    return q
 
 
 def rotation_vector(R: np.ndarray) -> np.ndarray:

@@ -33,7 +33,7 @@ from wamctl.playback.skill_block import SkillBlock
 from wamctl.session.modes import Mode, refuse
 from wamctl.teach.mode import send_hand_command
 
-__all__ = ["JointMoveMode", "MoveToMode", "PlayMode"]
+__all__ = ["JointMoveMode", "PlayMode"]
 
 
 class PlayMode(Mode):
@@ -112,8 +112,7 @@ class PlayMode(Mode):
             self._begin(state)
 
     def _hold_here(self, state: ControlState) -> None:
-        self.hold._fixed_goal = False
-        self.hold.reset(state)
+        self.hold.hold_here(state)
 
     def _begin(self, state: ControlState) -> None:
         self.block.reset(state)
@@ -228,80 +227,6 @@ class PlayMode(Mode):
             except Exception:  # statistics are a courtesy
                 out["ticks"] = None
         return out
-
-
-class MoveToMode(Mode):
-    """Bring the tool to a pose (an attractor on position and orientation), then hand over.
-
-    Used before a playback so that the skill starts where the demonstrations started. The
-    mode switches to ``then`` once the tool has been within ``tolerance`` of the pose for
-    ``settle`` seconds; after ``timeout`` seconds it raises :class:`ControlError` (the arm is
-    then stopped by the loop).
-
-    Parameters
-    ----------
-    dynamics : WamDynamics
-    switch : ModeSwitch
-    then : Mode
-    position : array (3,)
-    orientation : array (3, 3), optional
-    hand : Hand, optional
-    hand_action : {"open", "close", "spread"}, optional
-        Sent on the first tick (e.g. open the hand before a pick).
-    tolerance, settle, timeout : float
-    """
-
-    name = "move_to"
-
-    def __init__(self, dynamics: Any, switch: Any, then: Mode, *, position: Any,
-                 orientation: Any = None, hand: Any = None, hand_action: str | None = None,
-                 tolerance: float = 0.008, settle: float = 0.3, timeout: float = 20.0,
-                 gain: float = 5.0, angular_damping: float = 6.0) -> None:
-        from wamctl.playback.controller import MPController
-
-        self.controller = MPController(dynamics, position=position, orientation=orientation,
-                                       gain=gain, angular_damping=angular_damping)
-        self.switch = switch
-        self.then = then
-        self.hand = hand
-        self.hand_action = hand_action
-        self.tolerance = float(tolerance)
-        self.settle = float(settle)
-        self.timeout = float(timeout)
-        self._t0 = 0.0
-        self._since: float | None = None
-        self._sent = False
-
-    def enter(self, state: ControlState) -> None:
-        self._t0 = float(state.t)
-        self._since = None
-
-    def update(self, state: ControlState) -> np.ndarray:
-        return self.controller.update(state)
-
-    def after_tick(self, state: ControlState) -> None:
-        from wamctl.errors import ControlError
-
-        if not self._sent and self.hand is not None and self.hand_action is not None:
-            self._sent = True
-            send_hand_command(self.hand, self.hand_action)
-        c = self.controller
-        t = float(state.t)
-        if c.position_error < self.tolerance and c.orientation_error < 10 * self.tolerance:
-            if self._since is None:
-                self._since = t
-            elif t - self._since >= self.settle and self.switch.pending is None:
-                self.switch.request(self.then)
-        else:
-            self._since = None
-        if t - self._t0 > self.timeout:
-            raise ControlError(
-                f"the tool did not reach {np.round(c.goal_position, 3).tolist()} within "
-                f"{self.timeout:.0f} s (error {c.position_error:.3f} m)")
-
-    def status(self) -> dict[str, Any]:
-        return {"mode": self.name, "position_error_m": self.controller.position_error,
-                "next": self.then.name}
 
 
 class JointMoveMode(Mode):

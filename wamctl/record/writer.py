@@ -104,9 +104,31 @@ def encode_metadata(metadata: dict[str, Any]) -> tuple[dict[str, str], list[str]
 class _Block:
     """Numpy views of one ring slot plus the fill counts (Python ints, control side only)."""
 
-    __slots__ = ("header", "ht", "hpos", "hstrain", "nc", "nh", "no", "nt", "nx", "orows",
-                 "slot", "t_due", "tdq", "text", "tpos", "tq", "tquat", "tt", "ttau", "ct",
-                 "cdata", "cid", "cmeta")
+    __slots__ = (
+        "cdata",
+        "cid",
+        "cmeta",
+        "ct",
+        "header",
+        "hpos",
+        "hstrain",
+        "ht",
+        "nc",
+        "nh",
+        "no",
+        "nt",
+        "nx",
+        "orows",
+        "slot",
+        "t_due",
+        "tdq",
+        "text",
+        "tpos",
+        "tq",
+        "tquat",
+        "tt",
+        "ttau",
+    )
 
     def __init__(self, views: dict[str, np.ndarray], slot: int) -> None:
         for k, v in views.items():
@@ -307,16 +329,22 @@ class RecordingWriter:
         self._ring[R_WRITE] = self._handed
         self._cur = None
 
+    def _block(self, kind: int) -> _Block | None:
+        """The block being filled (a fresh one if none); None, counted as a drop of ``kind``,
+        when the ring is full (lock held)."""
+        b = self._cur
+        if b is None:
+            b = self._cur = self._acquire()
+            if b is None and not self._closed:
+                self._drops[kind] += 1
+        return b
+
     def tick(self, t: float, q, dq, tau, position, quaternion) -> None:
         """One control tick: joint state (n,), (n,), (n,) and tool pose (3,), (4,) x y z w."""
         with self._lock:
-            b = self._cur
+            b = self._block(_TICK)
             if b is None:
-                b = self._cur = self._acquire()
-                if b is None:
-                    if not self._closed:
-                        self._drops[_TICK] += 1
-                    return
+                return
             self._mono_offset = t - time.monotonic()
             i = b.nt
             try:
@@ -341,13 +369,9 @@ class RecordingWriter:
     def can_frame(self, t: float, arbitration_id: int, data: bytes, direction: str) -> None:
         """One CAN frame (classic CAN, ≤ 8 data bytes), ``direction`` "tx" or "rx"."""
         with self._lock:
-            b = self._cur
+            b = self._block(_CAN)
             if b is None:
-                b = self._cur = self._acquire()
-                if b is None:
-                    if not self._closed:
-                        self._drops[_CAN] += 1
-                    return
+                return
             n = len(data)
             if n > 8:
                 self._drops[_CAN] += 1
@@ -368,13 +392,9 @@ class RecordingWriter:
     def hand(self, t: float, position4, strain3) -> None:
         """Hand state: finger 1-3 + spread angles (4,) rad and strain gauges (3,)."""
         with self._lock:
-            b = self._cur
+            b = self._block(_HAND)
             if b is None:
-                b = self._cur = self._acquire()
-                if b is None:
-                    if not self._closed:
-                        self._drops[_HAND] += 1
-                    return
+                return
             i = b.nh
             try:
                 b.ht[i] = t
@@ -391,13 +411,9 @@ class RecordingWriter:
         """Tracked object poses: name → (7,) x y z qx qy qz qw."""
         with self._lock:
             for name, pose in objects.items():
-                b = self._cur
+                b = self._block(_TRACKER)
                 if b is None:
-                    b = self._cur = self._acquire()
-                    if b is None:
-                        if not self._closed:
-                            self._drops[_TRACKER] += 1
-                        continue
+                    continue
                 idx = self._objects.get(name)
                 if idx is None:
                     idx = len(self._objects)

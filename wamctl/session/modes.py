@@ -79,8 +79,7 @@ class HoldMode(Mode):
         self.block = JointHold(dynamics)
 
     def enter(self, state: ControlState) -> None:
-        self.block._fixed_goal = False
-        self.block.reset(state)
+        self.block.hold_here(state)
 
     def update(self, state: ControlState) -> np.ndarray:
         return self.block.update(state)
