@@ -53,6 +53,7 @@ except KeyboardInterrupt as _exc:
 #: skipped, so the CLI grows with the project.
 SUBCOMMANDS = (
     "demo",
+    "experiment",
     "discover",
     "props",
     "monitor",

@@ -27,7 +27,6 @@ Nothing here prints; progress goes to ``report(step, partial_result)``.
 
 from __future__ import annotations
 
-import functools
 import tempfile
 import time
 from collections.abc import Callable
@@ -40,17 +39,10 @@ import numpy as np
 
 from wamctl.control import LockstepClock
 from wamctl.control.apps import run_gravity_compensation
-from wamctl.dynamics.ik import tool_ik
-from wamctl.errors import ConfigurationError, ControlError
+from wamctl.errors import ConfigurationError
+from wamctl.experiments.rig import SimRig
 from wamctl.mp_library import MPLibraryFile, load_library
-from wamctl.playback.mode import JointMoveMode, PlayMode
 from wamctl.playback.train import load_trained_skill, save_trained_skill, train_skill
-from wamctl.puck.properties import MotorMode, SafetyMode
-from wamctl.record import RecordingWriter
-from wamctl.session.hand_init import HandInitMode
-from wamctl.session.modes import ModeSwitch
-from wamctl.session.runner import Session
-from wamctl.teach.mode import TeachMode
 
 __all__ = ["DemoOptions", "library_path", "run_demo"]
 
@@ -151,15 +143,6 @@ def demo_task(scene: Any, library: MPLibraryFile, n_demos: int) -> Any:
                            put_back=base.put_back, press_at=PRESS_AT)
 
 
-def _activate_again(robot: Any) -> None:
-    """The previous session ended with the pucks IDLE; the safety module says whether the
-    arm is still enabled (ACTIVE: back to TORQUE) or the pendant must be pressed again
-    (the next session's loop waits for it, as on the robot)."""
-    wam = robot.wam
-    if robot.safety.mode() == SafetyMode.ACTIVE:
-        wam.set_mode(MotorMode.TORQUE)
-
-
 def run_demo(dispatcher: Any, server: Any, *, options: DemoOptions | None = None,
              wake_settle: float = 0.06,
              report: Callable[[str, dict[str, Any]], None] | None = None) -> dict[str, Any]:
@@ -232,44 +215,16 @@ def run_demo(dispatcher: Any, server: Any, *, options: DemoOptions | None = None
 
     # 3. teach: the virtual human pushes the floating arm and presses the keys
     t0 = time.perf_counter()
-    _activate_again(robot)
+    rig = SimRig.attached(server, dispatcher, robot, dyn)
     task = demo_task(world.scene, library, opts.n_demos)
     meta = {"robot": {"kind": robot.kind, "pucks": out["pucks"]}, "scene": "pick_place",
             "seed": opts.seed, "teacher": "sim_bus.human.VirtualHuman"}
-    # lockstep: a full recorder ring waits for the writer process (simulated time waits too)
-    # instead of dropping records
-    writer = functools.partial(RecordingWriter, when_full="wait")
-    teach = TeachMode(dyn, library, rec_dir, hand=hand, dispatcher=dispatcher, metadata=meta,
-                      writer_factory=writer)
-    switch = ModeSwitch(teach)
-    # the arm starts folded in its home pose: it is brought to the task's start first (not a
-    # demonstration: nothing is recorded), then floats in gravity compensation for the human
-    q_start = tool_ik(dyn, task.start, np.asarray(task.orientation))
-    to_start = JointMoveMode(dyn, switch, teach, q_start)
-    switch.mode = HandInitMode(dyn, hand, switch, to_start)
-    holder: dict[str, Any] = {}
-    human = _human(task, world, opts.seed, holder)
-
-    def teach_tick(st: Any) -> None:
-        if switch.mode is teach and not human.attached:
-            human.attach()  # between two ticks: nothing steps the world now
-        if human.done:
-            holder["session"].quit()
-        elif st.t > opts.teach_timeout:
-            raise ControlError(f"teaching not done after {opts.teach_timeout:.0f} simulated s "
-                               f"({human.demonstrations_done} demonstrations, phase "
-                               f"{human.phase})")
-
-    session = Session(wam, switch, LockstepClock(), on_tick=teach_tick, activate_timeout=10.0)
-    holder["session"] = session
-    try:
-        summary = session.run()
-    finally:
-        human.detach()
+    taught = rig.teach(task, library, rec_dir, seed=opts.seed, metadata=meta,
+                       timeout=opts.teach_timeout)
+    human, summary = taught.human, taught.summary
+    q_start = rig.start_joints(task.start, task.orientation)
     stats.add(summary)
-    files = [str(p) for p in teach.files]
-    if len(files) != opts.n_demos:
-        raise ControlError(f"{len(files)} recordings for {opts.n_demos} demonstrations")
+    files = taught.files
     refused = [(round(t, 3), c, r.get("error")) for t, c, r in human.refusals]
     out["recordings"] = files
     out["teach"] = {"demonstrations": len(files), "sim_seconds": round(summary["ticks"] * 0.002, 3),
@@ -301,19 +256,15 @@ def run_demo(dispatcher: Any, server: Any, *, options: DemoOptions | None = None
     # 5. play the loaded skill from the start, the cube back at A
     t0 = time.perf_counter()
     task.put_back(world)
-    _activate_again(robot)
-    play = PlayMode(loaded, dyn, library=loaded_lib, hand=hand, autostart=True,
-                    quit_when_done=True, max_seconds=opts.play_seconds, final_hold=1.0)
-    switch = ModeSwitch(play)
-    switch.mode = JointMoveMode(dyn, switch, play, q_start, hand=hand, hand_action="open")
-    session = Session(wam, switch, LockstepClock(), activate_timeout=10.0)
-    summary = session.run()
+    played = rig.play(loaded, loaded_lib, q_start=q_start, max_seconds=opts.play_seconds,
+                      final_hold=1.0)
+    summary = played.summary
     stats.add(summary)
-    st = play.status()
+    st = played.status
     out["play"] = {"sequence": st["sequence"], "done": st["done"],
                    "switches": [{"t_s": round(s.t, 3), "mp": str(s.label),
                                  "tool_position": [round(v, 4) for v in s.tool_position]}
-                                for s in play.block.switches],
+                                for s in played.switches],
                    "sim_seconds": round(summary["ticks"] * 0.002, 3)}
     timings["play_s"] = time.perf_counter() - t0
 
@@ -336,11 +287,3 @@ def run_demo(dispatcher: Any, server: Any, *, options: DemoOptions | None = None
     out["out_dir"] = str(out_dir)
     return out
 
-
-def _human(task: Any, world: Any, seed: int, holder: dict[str, Any]) -> Any:
-    from wamctl.simulation import sim_module
-
-    def press(cmd: dict[str, Any]) -> dict[str, Any]:
-        return holder["session"].command(cmd)
-
-    return sim_module("human").VirtualHuman(world, task, press=press, seed=seed)
