@@ -8,6 +8,8 @@ the tool moves the floating arm; the files are read back with the stock MCAP rea
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -132,10 +134,11 @@ def test_teach_refuses_an_unwritable_directory_before_anything_runs(tmp_path, ar
     try:
         import os
 
-        if os.geteuid() == 0:
-            pytest.skip("root writes anywhere; the check is for users")
+        if os.geteuid() != 0:  # root writes into a 0500 directory; nobody writes into /proc
+            with pytest.raises(ConfigurationError, match="not writable"):
+                TeachMode(a.dynamics, LIB, ro)
         with pytest.raises(ConfigurationError, match="not writable"):
-            TeachMode(a.dynamics, LIB, ro)
+            TeachMode(a.dynamics, LIB, Path("/proc/self"))
     finally:
         ro.chmod(0o700)
 

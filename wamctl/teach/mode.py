@@ -321,8 +321,11 @@ class TeachMode(Mode):
 
 
 def check_writable_dir(path: Path) -> None:
-    """Create ``path`` if missing and check that files can be created in it."""
+    """Create ``path`` if missing and check that files can be created in it (tried with a
+    probe file, not guessed from permission bits: root passes ``os.access`` on a read-only
+    mount)."""
     import os
+    import tempfile
 
     try:
         path.mkdir(parents=True, exist_ok=True)
@@ -331,5 +334,10 @@ def check_writable_dir(path: Path) -> None:
             from exc
     if not path.is_dir():
         raise ConfigurationError(f"output path {str(path)!r} is not a directory")
-    if not os.access(path, os.W_OK | os.X_OK):
-        raise ConfigurationError(f"output directory {str(path)!r} is not writable")
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".wamctl-probe-", dir=path)
+    except OSError as exc:
+        raise ConfigurationError(f"output directory {str(path)!r} is not writable: "
+                                 f"{exc.strerror or exc}") from None
+    os.close(fd)
+    os.unlink(probe)
