@@ -57,6 +57,32 @@ def _channel(name: str) -> _Channel:
         return ch
 
 
+def _message(ts: float, aid: int, data: bytes, chan: str, rx: bool) -> can.Message:
+    """A standard data frame, built without ``can.Message.__init__``'s argument handling.
+
+    The same attributes ``can.Message(timestamp=ts, arbitration_id=aid, is_extended_id=False,
+    data=data, channel=chan, is_rx=rx, check=False)`` sets (data as a ``bytearray``), in a
+    third of the time: the emulator builds one per reply frame.
+    """
+    m = _new_message(can.Message)
+    m.timestamp = ts
+    m.arbitration_id = aid
+    m.is_extended_id = False
+    m.is_remote_frame = False
+    m.is_error_frame = False
+    m.channel = chan
+    m.dlc = len(data)
+    m.data = bytearray(data)
+    m.is_fd = False
+    m.bitrate_switch = False
+    m.error_state_indicator = False
+    m.is_rx = rx
+    return m
+
+
+_new_message = can.Message.__new__
+
+
 class DirectBus(can.BusABC):
     """One node on an in-process ``wamsim`` channel.
 
@@ -113,8 +139,14 @@ class DirectBus(can.BusABC):
         if not self._open:
             raise can.CanOperationError("Cannot operate on a closed bus")
         ts = time.time()
+        plain = not (msg.is_extended_id or msg.is_remote_frame or msg.is_error_frame)
         for bus in self._ch.buses:
             if bus is self and not self._receive_own:
+                continue
+            if plain and msg.dlc == len(msg.data):
+                bus._deliver(
+                    _message(ts, msg.arbitration_id, msg.data, self.channel_id, bus is not self)
+                )
                 continue
             bus._deliver(
                 can.Message(
@@ -141,26 +173,26 @@ class DirectBus(can.BusABC):
         frames = list(frames)
         ts = time.time()
         chan = self.channel_id
-        Message = can.Message
         for bus in self._ch.buses:
             if bus is self and not self._receive_own:
                 continue
             rx = bus is not self
-            bus._deliver_many(
-                [
-                    Message(
-                        timestamp=ts,
-                        arbitration_id=aid,
-                        is_extended_id=False,
-                        data=data,
-                        channel=chan,
-                        is_rx=rx,
-                        check=False,
-                    )
-                    for aid, data in frames
-                ]
-            )
+            bus._deliver_many([_message(ts, aid, data, chan, rx) for aid, data in frames])
         return len(frames)
+
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        """:meth:`can.BusABC.recv`; a queued frame on a bus without filters is returned at once.
+
+        The same result as the base class (which is used whenever filters are set or the
+        queue is empty), without its per-call logging and filter pass.
+        """
+        q = self._queue
+        if q and self._filters is None:
+            try:
+                return q.popleft()
+            except IndexError:  # taken by another reader meanwhile
+                pass
+        return super().recv(timeout)
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
         q = self._queue

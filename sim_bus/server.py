@@ -267,6 +267,8 @@ class SimServer:
         self.pendant = Pendant(self.safety, self.lock)
 
         self._nodes: dict[int, tuple[PuckFirmware, ...]] = {}
+        self._tick_group: tuple[PuckFirmware, ...] | None = None
+        self._tick_listeners_ok = False
         self._members: list[tuple[PuckFirmware, ...]] = [()] * 32
         self._routes_dirty = True
         self._aux_ids = frozenset(pid for pid in self.pucks if pid in HAND_IDS or pid == 8)
@@ -415,6 +417,16 @@ class SimServer:
                 members[g].append(p)
         self._members = [tuple(m) for m in members]
         self._nodes = nodes
+        # the one-pass tick (_tick_frames): group 4 is exactly the arm pucks, which have no
+        # secondary encoder, and only the safety puck listens to their replies
+        arm = self._members[Group.WAM]
+        plain = all(
+            type(p).secondary_count is ArmPuck.secondary_count
+            and type(p).on_get is ArmPuck.on_get
+            for p in arm
+        )
+        self._tick_group = arm if plain and arm == self.arm_pucks else None
+        self._tick_listeners_ok = self._members[Group.MOTOR_POSITION] == (self.safety,)
         self._aux_groups = frozenset(
             g for g, m in enumerate(self._members) if any(p.id in self._aux_ids for p in m)
         )
@@ -601,14 +613,20 @@ class SimServer:
                     self.stats["ticks"] += 1
                     if self.lockstep:
                         self._advance(self.substeps)
+                    fast = self._tick_frames(targets)
+                    if fast is not None:
+                        self._send_frames(fast)
+                        if faults.garbage_rate and faults.maybe_garbage():
+                            faults.inject_garbage(1)
+                        return
                 for p in targets:
                     if p.online and p.id not in silent:
                         out += p.on_get(prop)
             elif n == 8 and data[0] == _TORQUE_HEADER:
                 if is_group:
-                    values = codec.unpack_torques(bytes(data))
+                    values = codec.unpack_torques(data)
                     for p in targets:
-                        if p.online and p.id not in silent:
+                        if p.online and (not silent or p.id not in silent):
                             p.on_packed_torques(dst, values)
                 else:
                     self.stats["bad_frames"] += 1
@@ -633,6 +651,45 @@ class SimServer:
             self._send_frames(out)
         if faults.garbage_rate and faults.maybe_garbage():
             faults.inject_garbage(1)
+
+    def _tick_frames(self, targets: tuple[PuckFirmware, ...]) -> list[Frame] | None:
+        """The seven position replies of a GET P to group 4 in one pass (lock held).
+
+        The common case of every tick: the group is exactly the arm pucks, all READY and on the
+        bus, no fault is active, and the safety puck is the only listener of the replies and
+        not in the middle of a cycle. Then the counts are encoded here and the safety puck
+        overhears them in one call (:meth:`SafetyPuck.overhear_arm_positions`) — the same
+        bytes and the same state changes as the per-puck path. Returns ``None`` (nothing done)
+        when the case does not hold, and the caller takes the per-puck path.
+        """
+        if targets is not self._tick_group or not self._tick_listeners_ok:
+            return None
+        faults = self.faults
+        if faults.silent or faults.stuck or faults.drop_rate:
+            return None
+        safety = self.safety
+        if safety.between_samples or not safety.online:
+            return None
+        q = self.arm_plant.q
+        frames: list[Frame] = []
+        raws: list[int] = []
+        ready = Status.READY
+        for p in targets:
+            if (
+                not p.powered
+                or p._offline_until
+                or p._stuck_count is not None
+                or p.values["STAT"] != ready
+            ):
+                return None
+            raw = ((round(q[p.axis] * p._cpr) + p.offset + 0x200000) & 0x3FFFFF) - 0x200000
+            r = raw & 0x3FFFFF
+            raws.append(raw)
+            frames.append((p._pos_base, bytes((0x80 | (r >> 16), (r >> 8) & 0xFF, r & 0xFF))))
+        for p in targets:
+            p.stats["gets"] += 1
+        safety.overhear_arm_positions(raws)
+        return frames
 
     def _overhear_all(self, frames: list[Frame]) -> list[Frame]:
         """Apply the drop fault, let group members overhear what is really sent (lock held)."""

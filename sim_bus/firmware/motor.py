@@ -436,11 +436,21 @@ class MotorPuck(PuckFirmware):
         self.plant.tau[self.axis] = tau
 
     def on_packed_torques(self, group: int, values: tuple[int, int, int, int]) -> None:
-        if self.values["STAT"] != Status.READY or self.values["MODE"] != MotorMode.TORQUE:
+        v = self.values
+        if v["STAT"] != Status.READY or v["MODE"] != MotorMode.TORQUE:
             return
-        pidx = self.values.get("PIDX", 0)
+        pidx = v.get("PIDX", 0)
         if 1 <= pidx <= 4:
-            self._apply_t(values[pidx - 1])
+            # _apply_t inlined (every tick, every arm puck): clamp to MT, store T, drive
+            value = values[pidx - 1]
+            mt = abs(v.get("MT", 0))
+            if value > mt:
+                value = mt
+            elif value < -mt:
+                value = -mt
+            v["T"] = value
+            if self.ready:
+                self._set_torque(value / (v.get("IPNM", 0) or 1))
 
     def control(self, t: float, dt: float) -> None:
         mode = self.values["MODE"]

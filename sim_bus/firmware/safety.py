@@ -569,6 +569,32 @@ class SafetyPuck(PuckFirmware):
             self._heard = 0
             self._sample(t)
 
+    @property
+    def between_samples(self) -> bool:
+        """Some, not all, of the seven position replies of a cycle were overheard so far."""
+        return self._heard != 0
+
+    def overhear_arm_positions(self, raws: list[int]) -> None:
+        """The seven position replies of one GET P cycle at once (the server's tick path).
+
+        Exactly what :meth:`overhear` does for pucks 1..7 in order, in one pass: ``raws[i]``
+        is puck ``i + 1``'s 22-bit signed count. Only valid when no partial cycle is pending
+        (:attr:`between_samples` false); the server checks.
+        """
+        self.overheard += 7
+        t = self._now()
+        self._last_pos_t = t
+        if self.values["MODE"] == SafetyMode.ACTIVE:
+            self._hb_armed = True
+        counts, u = self._counts, self._unwrapped
+        for i in range(7):
+            raw = raws[i]
+            prev = counts[i]
+            counts[i] = raw
+            u[i] = raw if prev is None else u[i] + _wrap22(raw - prev)
+        self._heard = 0
+        self._sample(t)
+
     def _sample(self, t: float) -> None:
         u = self._unwrapped
         m0, m1, m2, m3 = (

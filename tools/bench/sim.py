@@ -29,7 +29,8 @@ import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+if not os.environ.get("PYTHONPATH"):  # PYTHONPATH picks the tree (main's, for a side by side)
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import numpy as np
@@ -42,6 +43,7 @@ from wamctl.puck.ids import ARM_IDS, Group
 
 KEYS = [(n, Group.MOTOR_POSITION) for n in ARM_IDS]
 HOME = C.J2MP_WAM7W @ np.asarray(C.HOME_WAM7W) * 4096 / (2 * math.pi)
+HOME_L = [float(x) for x in HOME]
 
 
 class RawHost:
@@ -86,12 +88,16 @@ class RawHost:
             raise RuntimeError("the simulated WAM did not become ACTIVE")
 
     def tick(self) -> None:
+        # the joint PD on counts in plain floats (7 values: cheaper than numpy, and the
+        # bench measures the emulator and the bus path, not the host's arithmetic)
         r = self.d.request(self.get_p, KEYS, timeout=1.0)
-        c = np.array([codec.decode_position(r[k].data) for k in KEYS], dtype=float)
-        v = np.zeros(7) if self.prev is None else c - self.prev
+        c = [codec.decode_position(r[k].data) for k in KEYS]
+        prev = self.prev if self.prev is not None else c
         self.prev = c
-        cmd = np.clip(1.0 * (HOME - c) - 10.0 * v, -1500, 1500)
-        t = [math.floor(x) for x in cmd]
+        t = []
+        for h, x, p in zip(HOME_L, c, prev, strict=True):
+            u = 1.0 * (h - x) - 10.0 * (x - p)
+            t.append(math.floor(1500.0 if u > 1500.0 else (-1500.0 if u < -1500.0 else u)))
         self.d.send(codec.make_packed_torques(Group.LOWER_WAM, t[:4]))
         self.d.send(codec.make_packed_torques(Group.UPPER_WAM, t[4:]))
 

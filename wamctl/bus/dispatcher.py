@@ -55,6 +55,36 @@ def _key_of(msg: can.Message) -> Key | None:
     return src, aid & NODE_ID_MASK
 
 
+class _Flag:
+    """A :class:`threading.Event` for a waiter of the inline reader (set and read in its thread).
+
+    The inline thread pumps the bus itself and only asks :meth:`is_set`; creating a real
+    Event (a Condition and a lock) for every tick's request costs more than routing the
+    replies. Another thread may still :meth:`set` it (close, a reader failure): the pump sees
+    the flag on its next check, as it would see the Event. :meth:`wait` (only reached if the
+    waiter is waited on after its thread stopped being the inline reader) polls.
+    """
+
+    __slots__ = ("_set",)
+
+    def __init__(self) -> None:
+        self._set = False
+
+    def set(self) -> None:
+        self._set = True
+
+    def is_set(self) -> bool:
+        return self._set
+
+    def wait(self, timeout: float | None = None) -> bool:
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while not self._set:
+            if deadline is not None and time.monotonic() >= deadline:
+                break
+            time.sleep(0.0005)
+        return self._set
+
+
 class Waiter:
     """Frames expected on a set of keys, collected until a deadline.
 
@@ -64,14 +94,19 @@ class Waiter:
     __slots__ = ("_dispatcher", "_done", "_match", "depth", "frames", "needed", "outstanding")
 
     def __init__(
-        self, dispatcher: Dispatcher, needed: dict[Key, int], match: Match | None, depth: int
+        self,
+        dispatcher: Dispatcher,
+        needed: dict[Key, int],
+        match: Match | None,
+        depth: int,
+        inline: bool = False,
     ):
         self._dispatcher = dispatcher
         self.needed = needed
         self.frames: dict[Key, list[can.Message]] = {k: [] for k in needed}
         self.outstanding = sum(needed.values())
         self._match = match
-        self._done = threading.Event()
+        self._done: threading.Event | _Flag = _Flag() if inline else threading.Event()
         self.depth = depth
         if self.outstanding == 0:
             self._done.set()
@@ -81,11 +116,14 @@ class Waiter:
         if self._match is not None and not self._match(msg):
             return False
         got = self.frames[key]
-        if len(got) >= max(self.depth, self.needed[key]):
+        n = len(got)
+        need = self.needed[key]
+        if n >= need and n >= self.depth:
             del got[0]
             self._dispatcher.overflowed[key] += 1
+            n -= 1
         got.append(msg)
-        if len(got) <= self.needed[key]:
+        if n < need:
             self.outstanding -= 1
             if self.outstanding == 0:
                 self._done.set()
@@ -304,7 +342,13 @@ class Dispatcher:
         if msg.is_error_frame:
             self._on_error_frame(msg)
             return
-        key = _key_of(msg)
+        # _key_of inlined (every frame)
+        aid = msg.arbitration_id
+        if msg.is_extended_id or msg.is_remote_frame or not aid & GROUP_FLAG or aid > 0x7FF:
+            key = None
+        else:
+            src = (aid & FROM_MASK) >> 5
+            key = (src, aid & NODE_ID_MASK) if src else None
         if key is None:
             self.unsolicited["foreign"] += 1
             return
@@ -389,8 +433,17 @@ class Dispatcher:
             property on the same key); they count as unsolicited if nobody else takes them.
         """
         self._check()
-        needed = dict(keys) if isinstance(keys, Mapping) else {k: 1 for k in keys}
-        w = Waiter(self, needed, match, self.depth if depth is None else depth)
+        if keys.__class__ is dict:
+            needed = dict(keys)
+        else:
+            needed = dict(keys) if isinstance(keys, Mapping) else dict.fromkeys(keys, 1)
+        w = Waiter(
+            self,
+            needed,
+            match,
+            self.depth if depth is None else depth,
+            inline=self._inline_owner is not None and self._inline_owner == threading.get_ident(),
+        )
         with self._lock:
             for key in needed:
                 self._waiters.setdefault(key, []).append(w)

@@ -73,6 +73,7 @@ POSITION_MIN = -(1 << 21)
 POSITION_MAX = (1 << 21) - 1
 CELLS_PER_PAD = 24
 _POSITION_FLAG = 0x80
+_TORQUE_PREFIX = bytes((TORQUE_HEADER,))
 
 _INT_LIMITS = {16: (-(1 << 15), (1 << 16) - 1), 32: (-(1 << 31), (1 << 32) - 1)}
 
@@ -241,7 +242,8 @@ def decode_position(data: bytes) -> int | tuple[int, int]:
     ProtocolError
         If the DLC is not 3 or 6.
     """
-    data = _as_bytes(data, "position")
+    if data.__class__ is not bytes and data.__class__ is not bytearray:
+        data = _as_bytes(data, "position")
     if len(data) == 3:
         return _pos_decode(data[0], data[1], data[2])
     if len(data) == 6:
@@ -280,11 +282,18 @@ def pack_torques(values: Sequence[float]) -> bytes:
     n = len(values)
     if n > 4:
         raise ProtocolError(f"a packed torque frame holds at most 4 values, got {n}")
-    t = [saturate_torque(v) & 0x3FFF for v in values]
-    t.extend([0] * (4 - n))
-    t1, t2, t3, t4 = t
-    word = (t1 << 42) | (t2 << 28) | (t3 << 14) | t4
-    return bytes((TORQUE_HEADER,)) + word.to_bytes(7, "big")
+    word = 0
+    for v in values:  # saturate_torque inlined (every tick, every torque slot)
+        if v != v:
+            raise ProtocolError("torque value is NaN")
+        t = (
+            MAX_PUCK_TORQUE
+            if v >= MAX_PUCK_TORQUE
+            else (-MAX_PUCK_TORQUE if v <= -MAX_PUCK_TORQUE else math.floor(v))
+        )
+        word = (word << 14) | (t & 0x3FFF)
+    word <<= 14 * (4 - n)
+    return _TORQUE_PREFIX + word.to_bytes(7, "big")
 
 
 def unpack_torques(data: bytes) -> tuple[int, int, int, int]:
@@ -295,17 +304,20 @@ def unpack_torques(data: bytes) -> tuple[int, int, int, int]:
     ProtocolError
         If the frame is not 8 bytes or does not start with 0xAA.
     """
-    data = _as_bytes(data, "packed torques")
+    if data.__class__ is not bytes and data.__class__ is not bytearray:
+        data = _as_bytes(data, "packed torques")
     if len(data) != 8:
         raise ProtocolError(f"packed torques: DLC must be 8, got {len(data)}")
     if data[0] != TORQUE_HEADER:
         raise ProtocolError(f"packed torques: byte 0 must be 0xAA, got {data[0]:#04x}")
     word = int.from_bytes(data[1:], "big")
-    out = []
-    for shift in (42, 28, 14, 0):
-        v = (word >> shift) & 0x3FFF
-        out.append(v - 0x4000 if v & 0x2000 else v)
-    return out[0], out[1], out[2], out[3]
+    # sign-extend each 14-bit field: (v ^ 0x2000) - 0x2000
+    return (
+        (((word >> 42) & 0x3FFF) ^ 0x2000) - 0x2000,
+        (((word >> 28) & 0x3FFF) ^ 0x2000) - 0x2000,
+        (((word >> 14) & 0x3FFF) ^ 0x2000) - 0x2000,
+        ((word & 0x3FFF) ^ 0x2000) - 0x2000,
+    )
 
 
 # --------------------------------------------------------------------------- F/T sensor
