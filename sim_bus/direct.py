@@ -187,11 +187,14 @@ class DirectBus(can.BusABC):
         queue is empty), without its per-call logging and filter pass.
         """
         q = self._queue
-        if q and self._filters is None:
-            try:
-                return q.popleft()
-            except IndexError:  # taken by another reader meanwhile
-                pass
+        if self._filters is None:
+            if q:
+                try:
+                    return q.popleft()
+                except IndexError:  # taken by another reader meanwhile
+                    pass
+            elif timeout == 0 and self._open:
+                return None  # a drain's poll: nothing queued, nothing to wait for
         return super().recv(timeout)
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:

@@ -132,6 +132,72 @@ def lockstep_in_process(ticks: int, repeats: int, transport: str = "sim") -> dic
     return {"median": float(np.median(factors)), "runs": [round(f, 2) for f in factors]}
 
 
+def lockstep_budget(ticks: int) -> dict:
+    """µs per tick by stage for the raw host (one instrumented run, see tick_budget)."""
+    from tick_budget import Budget, emulator_stages, host_stages
+
+    from sim_bus.server import SimServer
+
+    spec = f"sim:bench-budget-{os.getpid()}"
+    with SimServer(spec, lockstep=True, seed=0, hand=True):
+        host = RawHost(spec)
+        try:
+            host.bring_up()
+            with host.d.inline(), Budget({**emulator_stages(), **host_stages()}) as b:
+                t0 = time.perf_counter()
+                for _ in range(ticks):
+                    host.tick()
+                wall = time.perf_counter() - t0
+        finally:
+            host.close()
+    out = b.per_tick_us(wall, ticks)
+    out["host_control"] = out.pop("other")
+    return out
+
+
+def driver_lockstep(ticks: int, budget: bool = False) -> dict:
+    """The real driver in lockstep: connect, JointHold + torque limits + the arm estimator.
+
+    ``wamctl.control.LoopRunner`` with a ``LockstepClock`` on the ``sim:`` channel, arm + hand
+    (as the experiments run). Returns the factor, or with ``budget`` the µs per tick by stage.
+    """
+    from tick_budget import Budget, driver_stages, emulator_stages, host_stages
+
+    from sim_bus.server import SimServer
+    from wamctl.control import JointHold, LockstepClock, LoopRunner
+    from wamctl.control.apps import arm_estimator, arm_torque_limits
+    from wamctl.dynamics import WamDynamics
+    from wamctl.robot import connect
+
+    dyn = WamDynamics()
+    spec = f"sim:bench-driver-{os.getpid()}-{int(budget)}"
+    with SimServer(spec, lockstep=True, seed=0, hand=True) as server:
+        bus = open_bus(spec)
+        d = Dispatcher(bus)
+        try:
+            robot = connect(d, wake_settle=0.05, ft=False)
+            robot.activate(5.0)
+            wam = robot.wam
+            goal = np.asarray(C.HOME_WAM7W) + 0.05
+            runner = LoopRunner(wam, [JointHold(dyn, q_goal=goal), arm_torque_limits(wam)],
+                                LockstepClock(), estimator=arm_estimator(wam, 0.002))
+            stages = {**emulator_stages(), **host_stages(), **driver_stages()} if budget else {}
+            with Budget(stages) as b:
+                t_sim0 = server.sim_time
+                t0 = time.perf_counter()
+                runner.run(ticks=ticks, timeout=600)
+                wall = time.perf_counter() - t0
+            factor = (server.sim_time - t_sim0) / wall
+        finally:
+            d.close()
+            bus.shutdown()
+    if budget:
+        out = b.per_tick_us(wall, ticks)
+        out["loop_other"] = out.pop("other")
+        return out
+    return {"factor": factor}
+
+
 def _spawn(*args: str) -> tuple[subprocess.Popen, dict]:
     cmd = [sys.executable, "-m", "wamctl", "sim", "serve", "--port", "0", "--json", *args]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
