@@ -87,14 +87,13 @@ class FaultInjector:
         self.garbage_sent = 0
         self.delayed = 0
         self._server: SimServer | None = None
-        self._slip_saved: dict[int, np.ndarray] = {}
 
     # ------------------------------------------------------------------ wiring
 
     def attach(self, server: SimServer) -> None:
         """Bind to a server (done by the server)."""
         self._server = server
-        self.stuck._on_discard = server._unstick
+        self.stuck._on_discard = server.release_encoder
 
     @property
     def active(self) -> bool:
@@ -106,7 +105,7 @@ class FaultInjector:
         self.drop_rate = self.latency = self.jitter = self.garbage_rate = 0.0
         self.silent.clear()
         self.stuck.clear()
-        if self._slip_saved:
+        if self._server is not None and getattr(self._server.world, "friction_scaled", False):
             self.slip(1.0)
 
     # ------------------------------------------------------------------ per-frame decisions
@@ -145,7 +144,7 @@ class FaultInjector:
         """Put ``n`` random frames on the bus now."""
         server = self._require()
         for _ in range(n):
-            server._raw_send(self.garbage_frame())
+            server.put_frame(self.garbage_frame())
             self.garbage_sent += 1
 
     def error_frame(self, kind: str | BusEventKind) -> None:
@@ -157,7 +156,7 @@ class FaultInjector:
                 raise ValueError(
                     f"unknown error frame kind {kind!r}; use one of {sorted(_KINDS)}"
                 ) from None
-        self._require()._raw_send(make_error_frame(kind, timestamp=time.time()))
+        self._require().put_frame(make_error_frame(kind, timestamp=time.time()))
 
     def slip(self, factor: float, body: str | None = None) -> list[str]:
         """Scale the sliding friction of a scene object's geoms (``factor`` < 1: it slips).
@@ -176,28 +175,7 @@ class FaultInjector:
         """
         server = self._require()
         with server.lock:
-            model = server.world.model
-            import mujoco
-
-            names = []
-            for g in range(model.ngeom):
-                bname = (
-                    mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, int(model.geom_bodyid[g]))
-                    or ""
-                )
-                if body is not None and bname != body:
-                    continue
-                if body is None and (
-                    bname.startswith(("wam", "bhand", "world")) or model.geom_bodyid[g] == 0
-                ):
-                    continue
-                if g not in self._slip_saved:
-                    self._slip_saved[g] = model.geom_friction[g].copy()
-                model.geom_friction[g] = self._slip_saved[g] * factor
-                names.append(bname)
-            if factor == 1.0:
-                self._slip_saved.clear()
-        return sorted(set(names))
+            return server.world.scale_friction(factor, body)
 
     def _require(self) -> SimServer:
         if self._server is None:

@@ -29,9 +29,20 @@ Threads and the World
     next step it applies the torques the pucks left there. Everything that touches pucks or the
     World holds :attr:`SimServer.lock`, briefly.
 
+Firmware and faults
+    The firmware sees the server only through :class:`~sim_bus.firmware.host.PuckHost`; the
+    fault injector only through public hooks (:meth:`SimServer.put_frame`,
+    :meth:`SimServer.release_encoder`, :meth:`SimServer.encoder_stuck`, and the World's
+    :meth:`~sim_bus.physics.World.scale_friction`).
+
 Timing rules (documented for the drivers, see ``sim_bus/README.md``)
     * Wake: after SET STAT := 2 a puck drops off the bus for :attr:`SimServer.wake_delay`
-      (default 30 ms of *wall-clock* time, in both modes), then answers READY.
+      (default 30 ms), then answers READY. The firmware's delays (this one and the pendant's
+      lights) run on :meth:`SimServer.delay_clock`: wall-clock time by default, in both modes
+      (``delays="wall"``: a driver that sleeps through the wake, as libbarrett and
+      ``wamctl.robot.connect`` do, finds its pucks back); with ``delays="simulated"`` on
+      simulated time, so in lockstep a wake completes only as the driver ticks (or
+      :meth:`SimServer.advance` runs), however long or short the wall-clock waits are.
     * Safety velocity, heartbeat, escalation and the auto-activate count use *simulated* time.
 
 The arm at rest
@@ -74,7 +85,16 @@ from sim_bus.firmware.safety import Pendant, SafetyPuck
 from wamctl.bus import open_bus
 from wamctl.errors import BusError, ProtocolError
 from wamctl.puck import codec
-from wamctl.puck.ids import ARM_IDS, HAND_IDS, SAFETY_ID, Group
+from wamctl.puck.ids import (
+    ARM_IDS,
+    FROM_MASK,
+    GROUP_FLAG,
+    HAND_IDS,
+    NODE_ID_MASK,
+    NODE_ID_WIDTH,
+    SAFETY_ID,
+    Group,
+)
 from wamctl.puck.properties import MotorMode, SafetyMode, Status
 
 __all__ = ["DEFAULT_WAKE_DELAY", "REST_DAMPING", "RemoteBridge", "SimServer", "check_period"]
@@ -144,7 +164,10 @@ class SimServer:
     faults : FaultInjector, optional
         Default: a fresh, inactive injector seeded from ``seed``.
     wake_delay : float
-        Wall-clock drop-off after SET STAT := 2 [s].
+        Drop-off after SET STAT := 2 [s], on :meth:`delay_clock`.
+    delays : {"wall", "simulated"}
+        The clock of the firmware's delays (wake drop-off, pendant lights): wall-clock time
+        (the default) or simulated time (:attr:`sim_time`).
     world : object, optional
         A ready World (or a stand-in with the same motor-side API) instead of building one.
 
@@ -183,7 +206,11 @@ class SimServer:
         faults: FaultInjector | None = None,
         wake_delay: float = DEFAULT_WAKE_DELAY,
         world: Any = None,
+        delays: str = "wall",
     ):
+        if delays not in ("wall", "simulated"):
+            raise ValueError(f"delays must be 'wall' or 'simulated', got {delays!r}")
+        self.delays = delays
         self.substeps = check_period(control_period, physics_dt)
         self.control_period = float(control_period)
         self.physics_dt = float(physics_dt)
@@ -368,6 +395,27 @@ class SimServer:
         with self.lock:
             for _ in range(int(periods)):
                 self._advance(self.substeps)
+
+    def delay_clock(self) -> float:
+        """Now on the clock of the firmware's delays [s] (see ``delays``)."""
+        if self.delays == "simulated":
+            return self.sim_time
+        return time.monotonic()
+
+    def encoder_stuck(self, puck_id: int) -> bool:
+        """The stuck-encoder fault holds puck ``puck_id``'s count (the firmware asks)."""
+        return puck_id in self.faults.stuck
+
+    def release_encoder(self, puck_id: int) -> None:
+        """End the stuck-encoder fault of puck ``puck_id`` (the fault injector calls this)."""
+        p = self.pucks.get(puck_id)
+        if p is not None and hasattr(p, "unstick"):
+            with self.lock:
+                p.unstick()
+
+    def put_frame(self, msg: can.Message) -> None:
+        """Put ``msg`` on the bus now, as a device on it would (garbage and error frames)."""
+        self._raw_send(msg)
 
     def log_event(self, kind: str, detail: str = "") -> None:
         """Record an event (the firmware calls this)."""
@@ -583,9 +631,9 @@ class SimServer:
             return
         if self._routes_dirty:
             self._build_routes()
-        src = (aid >> 5) & 0x1F
-        dst = aid & 0x1F
-        is_group = aid & 0x400
+        src = (aid & FROM_MASK) >> NODE_ID_WIDTH
+        dst = aid & NODE_ID_MASK
+        is_group = aid & GROUP_FLAG
         data = msg.data
         faults = self.faults
         if src != 0:
@@ -699,8 +747,8 @@ class SimServer:
             kept = [f for f in frames if not faults.drop()]
         members = self._members
         for aid, data in kept:
-            src = (aid >> 5) & 0x1F
-            g = aid & 0x1F
+            src = (aid & FROM_MASK) >> NODE_ID_WIDTH
+            g = aid & NODE_ID_MASK
             for p in members[g]:
                 if p.id != src and p.online:
                     p.overhear(src, g, data)
@@ -738,11 +786,6 @@ class SimServer:
             if not self._stop.is_set():
                 self.stats["send_errors"] += 1
                 log.warning("sim: send of %#05x failed: %s", msg.arbitration_id, exc)
-
-    def _unstick(self, pid: int) -> None:
-        p = self.pucks.get(pid)
-        if p is not None and hasattr(p, "unstick"):
-            p.unstick()
 
     # ------------------------------------------------------------------ the resting arm
 

@@ -30,7 +30,7 @@ from wamctl.puck.ids import GROUP_FLAG, Group
 from wamctl.puck.properties import Property, PropertyTable, Status, table_for
 
 if TYPE_CHECKING:  # pragma: no cover
-    from sim_bus.server import SimServer
+    from sim_bus.firmware.host import PuckHost
 
 __all__ = ["Frame", "PuckFirmware"]
 
@@ -65,8 +65,9 @@ class PuckFirmware:
         Factory values of the main-firmware properties (also the EEPROM contents at power-up).
     status : int
         STAT at power-up: ``Status.RESET`` (monitor firmware) or ``Status.READY``.
-    server : SimServer or None
-        The owning server (clock, world, fault injector, wake delay). ``None`` for unit tests
+    server : PuckHost or None
+        The owning server, seen through :class:`~sim_bus.firmware.host.PuckHost` (clocks,
+        randomness, event log, invalidations, the encoder fault). ``None`` for unit tests
         of a single puck.
 
     Attributes
@@ -91,7 +92,7 @@ class PuckFirmware:
         version: int,
         defaults: dict[str, int],
         status: int = Status.RESET,
-        server: SimServer | None = None,
+        server: PuckHost | None = None,
     ):
         self.id = node_id
         self.server = server
@@ -159,7 +160,7 @@ class PuckFirmware:
         if not self.powered:
             return False
         if self._offline_until:
-            if time.monotonic() < self._offline_until:
+            if self._delay_now() < self._offline_until:
                 return False
             self._finish_wake()
         return True
@@ -172,11 +173,15 @@ class PuckFirmware:
 
     # ------------------------------------------------------------------ wake (STAT := 2)
 
+    def _delay_now(self) -> float:
+        """Now on the host's delay clock (``PuckHost.delay_clock``; wall time without a host)."""
+        return self.server.delay_clock() if self.server is not None else time.monotonic()
+
     def _write_stat(self, value: int) -> None:
         if value == Status.READY and self.values["STAT"] == Status.RESET:
             delay = self.server.wake_delay if self.server is not None else 0.0
             if delay > 0:
-                self._offline_until = time.monotonic() + delay
+                self._offline_until = self._delay_now() + delay
             else:
                 self._finish_wake()
         elif value == Status.RESET and self.values["STAT"] == Status.READY:

@@ -19,7 +19,7 @@ from wamctl.puck.ids import Group
 from wamctl.puck.properties import Role, Status
 
 if TYPE_CHECKING:  # pragma: no cover
-    from sim_bus.server import SimServer
+    from sim_bus.firmware.host import PuckHost
 
 __all__ = ["FT_VERSION", "ForceTorquePuck"]
 
@@ -38,7 +38,7 @@ class ForceTorquePuck(PuckFirmware):
         (ax, ay, az), refreshed by the server.
     """
 
-    def __init__(self, *, wrench: list[float], accel: list[float], server: SimServer | None = None):
+    def __init__(self, *, wrench: list[float], accel: list[float], server: PuckHost | None = None):
         self.wrench = wrench
         self.accel = accel
         self.bias = [0.0] * 6

@@ -38,7 +38,7 @@ from wamctl.models import config as C
 from wamctl.puck.properties import MotorMode, Role, RoleOption, Status
 
 if TYPE_CHECKING:  # pragma: no cover
-    from sim_bus.server import SimServer
+    from sim_bus.firmware.host import PuckHost
 
 __all__ = ["FINGER_ROLE", "SPREAD_ROLE", "HandPuck", "hand_defaults", "strain_counts"]
 
@@ -140,7 +140,7 @@ class HandPuck(MotorPuck):
         plant: Plant,
         secondary: Plant | None,
         strain: list[float],
-        server: SimServer | None = None,
+        server: PuckHost | None = None,
         physics_dt: float = 0.001,
     ):
         self.finger = node_id != 14

@@ -3,7 +3,8 @@
 What the emulated motor puck does (spec §2.4-2.6, §4.3-4.4, §8 items 3-7):
 
 * boots in STAT = RESET answering only the Monitor table; SET STAT := 2 makes it drop off the
-  bus for :attr:`SimServer.wake_delay` seconds of wall-clock time, then come back READY with
+  bus for :attr:`SimServer.wake_delay` seconds on the host's delay clock (wall-clock time, or
+  simulated time with ``SimServer(delays="simulated")``), then come back READY with
   the main-firmware table and MODE = IDLE;
 * listens to its node id and to the groups in GRPA/GRPB/GRPC; PIDX picks its slot of a packed
   torque frame;
@@ -31,7 +32,7 @@ from wamctl.puck.ids import Group
 from wamctl.puck.properties import MotorMode, Role, RoleOption, Status
 
 if TYPE_CHECKING:  # pragma: no cover
-    from sim_bus.server import SimServer
+    from sim_bus.firmware.host import PuckHost
 
 __all__ = [
     "ARM_ROLE",
@@ -204,7 +205,7 @@ class MotorPuck(PuckFirmware):
         For the puck-side position loop's gains.
     brake : float
         IDLE resistive braking [N·m·s/rad].
-    server : SimServer or None
+    server : PuckHost or None
     """
 
     braking = False
@@ -220,7 +221,7 @@ class MotorPuck(PuckFirmware):
         version: int = MOTOR_VERSION,
         rotor_inertia: float = 1e-4,
         brake: float = 0.0,
-        server: SimServer | None = None,
+        server: PuckHost | None = None,
         physics_dt: float = 0.001,
     ):
         self.axis = axis
@@ -311,7 +312,7 @@ class MotorPuck(PuckFirmware):
         if self._stuck_count is not None:
             return self._stuck_count
         c = round(self.plant.q[self.axis] * self._cpr) + self.offset
-        if self.server is not None and self.id in self.server.faults.stuck:
+        if self.server is not None and self.server.encoder_stuck(self.id):
             self._stuck_count = c
         return c
 
@@ -482,7 +483,7 @@ class ArmPuck(MotorPuck):
         node_id: int,
         *,
         plant: Plant,
-        server: SimServer | None = None,
+        server: PuckHost | None = None,
         physics_dt: float = 0.001,
     ):
         super().__init__(

@@ -64,7 +64,6 @@ the simulator runs.
 from __future__ import annotations
 
 import math
-import time
 from typing import TYPE_CHECKING
 
 from sim_bus.firmware.base import PuckFirmware
@@ -74,7 +73,7 @@ from wamctl.puck.ids import Group
 from wamctl.puck.properties import MotorMode, Role, SafetyMode, Status
 
 if TYPE_CHECKING:  # pragma: no cover
-    from sim_bus.server import SimServer
+    from sim_bus.firmware.host import PuckHost
 
 __all__ = [
     "AUTO_ACTIVATE_CYCLES",
@@ -219,7 +218,7 @@ class SafetyPuck(PuckFirmware):
         ``(sim_time, button, by)`` of the last press, ``by`` = ``"person"`` or ``"auto"``.
     """
 
-    def __init__(self, *, server: SimServer | None = None, auto_activate: bool | str = False):
+    def __init__(self, *, server: PuckHost | None = None, auto_activate: bool | str = False):
         self.auto_policy = auto_activate_policy(auto_activate)
         self.auto_hold = False
         self.last_press: tuple[float, str, str] | None = None
@@ -366,7 +365,7 @@ class SafetyPuck(PuckFirmware):
         if button not in BUTTONS:
             raise ValueError(f"unknown pendant button {button!r}; use one of {BUTTONS}")
         self._button = "shift_idle" if button == "reset" else button
-        self._button_until = time.monotonic() + BUTTON_SHOW_S
+        self._button_until = self._delay_now() + BUTTON_SHOW_S
         self.last_press = (self._now(), button, by)
         self._log("pendant", button if by == "person" else f"{button} (auto)")
         if by == "person":
@@ -485,7 +484,7 @@ class SafetyPuck(PuckFirmware):
             word |= 1 << 24
         elif mode == SafetyMode.ACTIVE:
             word |= 1 << 25
-        button = self._button if time.monotonic() < self._button_until else None
+        button = self._button if self._delay_now() < self._button_until else None
         word |= _BUTTON_BITS[button] << 26
         return word
 

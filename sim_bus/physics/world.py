@@ -131,6 +131,7 @@ class World:
         self._owner: int | None = None
         self._hand_hook = False
         self._step_hooks: tuple[Callable[[World], None], ...] = ()
+        self._friction_saved: dict[int, np.ndarray] = {}
         self._bind_ids()
         self.scene.bind(self)
         self.reset()
@@ -609,6 +610,53 @@ class World:
         d.qvel[va:va + 6] = 0.0
         d.qacc_warmstart[va:va + 6] = 0.0
         mujoco.mj_forward(m, d)
+
+    # ------------------------------------------------------------------ scene objects
+    def scale_friction(self, factor: float, body: str | None = None) -> list[str]:
+        """Scale the sliding friction of a scene object's geoms by ``factor`` (< 1: it slips).
+
+        The originals are kept: the factor always applies to them, and ``factor == 1.0``
+        restores them and forgets them (the fault injector's ``slip``).
+
+        Parameters
+        ----------
+        factor : float
+            Multiplier on the original friction; 1.0 restores it.
+        body : str, optional
+            Body whose geoms change; default: every geom not on the robot (``wam``/``bhand``
+            bodies) nor the world body.
+
+        Returns
+        -------
+        list of str
+            Names of the bodies changed, sorted, each once.
+        """
+        model = self.model
+        saved = self._friction_saved
+        names = []
+        for g in range(model.ngeom):
+            bname = (
+                mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, int(model.geom_bodyid[g]))
+                or ""
+            )
+            if body is not None and bname != body:
+                continue
+            if body is None and (
+                bname.startswith(("wam", "bhand", "world")) or model.geom_bodyid[g] == 0
+            ):
+                continue
+            if g not in saved:
+                saved[g] = model.geom_friction[g].copy()
+            model.geom_friction[g] = saved[g] * factor
+            names.append(bname)
+        if factor == 1.0:
+            saved.clear()
+        return sorted(set(names))
+
+    @property
+    def friction_scaled(self) -> bool:
+        """Some geom's friction is scaled by :meth:`scale_friction` (not restored yet)."""
+        return bool(self._friction_saved)
 
     # ------------------------------------------------------------------ hand
     def _need_hand(self) -> None:
