@@ -1,0 +1,90 @@
+"""The emulator core's seams: firmware talks to a narrow host Protocol, faults use public
+hooks, ids are split with wamctl.puck.ids (issue 11, item 3)."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import sim_bus
+from sim_bus.firmware.host import PuckHost
+from sim_bus.server import SimServer
+
+ROOT = Path(sim_bus.__file__).resolve().parent
+
+
+def _private_reaches(path: Path, owners: tuple[str, ...]) -> list[str]:
+    """``owner._name`` / ``self.owner._name`` attribute reads in ``path`` (owners by name)."""
+    out = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Attribute) and node.attr.startswith("_") and \
+                not node.attr.startswith("__"):
+            base = node.value
+            name = base.id if isinstance(base, ast.Name) else (
+                base.attr if isinstance(base, ast.Attribute) else
+                (base.func.attr if isinstance(base, ast.Call) and
+                 isinstance(base.func, ast.Attribute) else None))
+            if name in owners:
+                out.append(f"{path.name}:{node.lineno} {name}.{node.attr}")
+    return out
+
+
+def test_faults_reach_no_private_of_the_server_or_the_world():
+    bad = _private_reaches(ROOT / "faults.py", ("server", "_server", "_require", "world"))
+    assert bad == []
+    text = (ROOT / "faults.py").read_text()
+    assert "geom_friction" not in text  # the World's scale_friction does that
+
+
+@pytest.mark.parametrize("name", ["base", "motor", "hand", "safety", "ft"])
+def test_firmware_reaches_no_private_of_its_host(name):
+    path = ROOT / "firmware" / f"{name}.py"
+    assert _private_reaches(path, ("server",)) == []
+    assert "sim_bus.server" not in path.read_text()  # typed against PuckHost only
+
+
+def test_the_server_is_a_puck_host():
+    server = SimServer("sim:structure-host", lockstep=True, hand=False)
+    assert isinstance(server, PuckHost)
+    for p in server.pucks.values():
+        assert p.server is server
+
+
+def test_server_splits_ids_with_the_shared_masks():
+    text = (ROOT / "server.py").read_text()
+    for literal in ("0x1F", "0x1f", "0x400", ">> 5"):
+        assert literal not in text, literal
+
+
+def test_world_scale_friction_scales_from_the_originals_and_restores():
+    from sim_bus.physics import World
+
+    w = World("pick_place", seed=0, hand=False)
+    m = w.model
+    before = m.geom_friction.copy()
+    names = w.scale_friction(0.5)
+    assert names and w.friction_scaled
+    changed = np.nonzero(np.any(m.geom_friction != before, axis=1))[0]
+    assert len(changed) > 0
+    np.testing.assert_array_equal(m.geom_friction[changed], before[changed] * 0.5)
+    w.scale_friction(0.25)  # from the originals, not compounded
+    np.testing.assert_array_equal(m.geom_friction[changed], before[changed] * 0.25)
+    w.scale_friction(1.0)
+    assert not w.friction_scaled
+    np.testing.assert_array_equal(m.geom_friction, before)
+    # robot geoms are never touched
+    for g in changed:
+        assert not m.body(int(m.geom_bodyid[g])).name.startswith(("wam", "bhand"))
+
+
+def test_fault_slip_goes_through_the_world_and_clear_restores():
+    with SimServer("sim:structure-slip", lockstep=True, hand=False, scene="pick_place") as s:
+        before = s.world.model.geom_friction.copy()
+        assert s.faults.slip(0.3)
+        assert s.world.friction_scaled
+        s.faults.clear()
+        assert not s.world.friction_scaled
+        np.testing.assert_array_equal(s.world.model.geom_friction, before)
