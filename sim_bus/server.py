@@ -588,9 +588,14 @@ class SimServer:
             wait = deadline - now
             if wait > 0:
                 sleep(wait)
-            elif wait < -0.05:  # far behind (host stall): drop the lost time, don't sprint
-                self.stats["physics_overruns"] += 1
-                deadline = now
+            else:
+                # behind: still let the interpreter go after every step, so a frame waiting
+                # in the bus threads is answered now, not after the catch-up (a catch-up
+                # that never sleeps holds it for a whole switch interval, 5 ms)
+                sleep(0)
+                if wait < -0.05:  # far behind (host stall): drop the lost time, don't sprint
+                    self.stats["physics_overruns"] += 1
+                    deadline = now
 
     # ------------------------------------------------------------------ receive path
 

@@ -7,9 +7,13 @@ Prints one JSON object.
   SimServer (arm + hand, 500 Hz control, 1 kHz physics) driven by a minimal raw-frame host
   loop that does a full control cycle each tick: GET P to 0x404 through a
   :class:`wamctl.bus.Dispatcher`, the seven replies, two packed torque frames (a joint PD on
-  counts). The arm is woken, zeroed and ACTIVE (TORQUE mode) as in normal use. Target ≥ 10x
-  (stretch 20x). Also reported across two processes (``wamctl sim serve --lockstep`` over
-  python-can-remote) for information.
+  counts, in plain floats). The arm is woken, zeroed and ACTIVE (TORQUE mode) as in normal
+  use. Target ≥ 20x. Also reported: across two processes (``wamctl sim serve --lockstep`` over
+  python-can-remote), and ``driver_lockstep_factor``, the real driver's loop (connect,
+  LoopRunner with a LockstepClock, JointHold + torque limits + the velocity filter).
+* ``tick_budget_us`` / ``driver_tick_budget_us``: where a tick's time goes, µs per stage
+  (physics, emulator decode/dispatch, firmware, transport, host codec, dispatcher, and for the
+  driver its update/command path, estimator, blocks, dynamics), from one instrumented run.
 * ``realtime_cpu_share``: CPU time of a real-time ``wamctl sim serve`` process divided by wall
   time, idle and while a host in this process runs a 500 Hz control cycle against it
   (reported, no target; it includes python-can-remote's threads).
@@ -114,6 +118,7 @@ def lockstep_in_process(ticks: int, repeats: int, transport: str = "sim") -> dic
     from sim_bus.server import SimServer
 
     factors = []
+    cpu = []
     for r in range(repeats):
         spec = f"{transport}:bench-sim-{os.getpid()}-{r}"
         with SimServer(spec, lockstep=True, seed=r, hand=True) as server:
@@ -123,18 +128,25 @@ def lockstep_in_process(ticks: int, repeats: int, transport: str = "sim") -> dic
                 t_sim0 = server.sim_time
                 with host.d.inline():  # the host reads the bus itself, as the control loop does
                     t0 = time.perf_counter()
+                    c0 = time.thread_time()
                     for _ in range(ticks):
                         host.tick()
                     wall = time.perf_counter() - t0
+                    c = time.thread_time() - c0
                 factors.append((server.sim_time - t_sim0) / wall)
+                cpu.append((server.sim_time - t_sim0) / c)
             finally:
                 host.close()
-    return {"median": float(np.median(factors)), "runs": [round(f, 2) for f in factors]}
+    return {
+        "median": float(np.median(factors)),
+        "runs": [round(f, 2) for f in factors],
+        "cpu_median": float(np.median(cpu)),
+    }
 
 
 def lockstep_budget(ticks: int) -> dict:
-    """µs per tick by stage for the raw host (one instrumented run, see tick_budget)."""
-    from tick_budget import Budget, emulator_stages, host_stages
+    """µs per tick by stage for the raw host (one instrumented run, see _tick_budget)."""
+    from _tick_budget import Budget, emulator_stages, host_stages
 
     from sim_bus.server import SimServer
 
@@ -161,7 +173,7 @@ def driver_lockstep(ticks: int, budget: bool = False) -> dict:
     ``wamctl.control.LoopRunner`` with a ``LockstepClock`` on the ``sim:`` channel, arm + hand
     (as the experiments run). Returns the factor, or with ``budget`` the µs per tick by stage.
     """
-    from tick_budget import Budget, driver_stages, emulator_stages, host_stages
+    from _tick_budget import Budget, driver_stages, emulator_stages, host_stages
 
     from sim_bus.server import SimServer
     from wamctl.control import JointHold, LockstepClock, LoopRunner
@@ -285,17 +297,22 @@ def main(argv: list[str] | None = None) -> int:
 
     inproc = lockstep_in_process(ticks, repeats, "sim")
     inproc_virtual = lockstep_in_process(ticks, repeats, "virtual")
+    budget = lockstep_budget(ticks)
+    driver = driver_lockstep(ticks)
+    driver_budget = driver_lockstep(ticks, budget=True)
     two = lockstep_two_processes(ticks)
     cpu = realtime_cpu(seconds)
     f = inproc["median"]
     out = {
-        "lockstep_realtime_factor": target(f, 10, higher_is_better=True, unit="sim s / wall s"),
-        "lockstep_realtime_factor_stretch": target(
-            f, 20, higher_is_better=True, unit="sim s / wall s"
-        ),
+        "lockstep_realtime_factor": target(f, 20, higher_is_better=True, unit="sim s / wall s"),
         "lockstep_runs": inproc["runs"],
+        "lockstep_cpu_factor": round(inproc["cpu_median"], 2),
+        "lockstep_us_per_tick": round(0.002 / f * 1e6, 1),
+        "tick_budget_us": budget,
         "lockstep_virtual_bus_factor": round(inproc_virtual["median"], 2),
         "lockstep_virtual_bus_runs": inproc_virtual["runs"],
+        "driver_lockstep_factor": round(driver["factor"], 2),
+        "driver_tick_budget_us": driver_budget,
         "lockstep_two_process_factor": round(two, 2),
         "realtime_cpu_share": cpu,
         "conditions": conditions(
@@ -304,7 +321,13 @@ def main(argv: list[str] | None = None) -> int:
             control_period=0.002,
             physics_dt=0.001,
             hand=True,
-            host="raw frames, Dispatcher (inline reader): GET P 0x404, 7 replies, 2 packed torque frames per tick",
+            host="raw frames, Dispatcher (inline reader): GET P 0x404, 7 replies, 2 packed "
+            "torque frames per tick, a joint PD on counts in plain floats",
+            driver="wamctl.robot.connect + LoopRunner(LockstepClock): JointHold + torque "
+            "limits + the arm's velocity filter",
+            budget="µs per tick by stage, exclusive, from one instrumented run (the wrappers "
+            "add ~1 µs per call); total is that run's; the factor comes from the timed runs",
+            cpu_factor="simulated s per CPU s of the thread: less sensitive to a loaded VM",
             transport="target on the in-process wamsim channel (sim:NAME, the default of --sim); "
             "python-can virtual reported beside it",
             realtime_window_s=seconds,
