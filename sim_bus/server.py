@@ -64,7 +64,6 @@ Control interface
 
 from __future__ import annotations
 
-import errno
 import logging
 import math
 import threading
@@ -75,7 +74,6 @@ from typing import Any
 import can
 import numpy as np
 
-from sim_bus.direct import DirectBus
 from sim_bus.faults import DelayedSender, FaultInjector
 from sim_bus.firmware.base import Frame, PuckFirmware
 from sim_bus.firmware.ft import ForceTorquePuck
@@ -83,7 +81,7 @@ from sim_bus.firmware.hand import HandPuck
 from sim_bus.firmware.motor import ArmPuck, Plant
 from sim_bus.firmware.safety import Pendant, SafetyPuck
 from wamctl.bus import open_bus
-from wamctl.errors import BusError, ProtocolError
+from wamctl.errors import ProtocolError
 from wamctl.puck import codec
 from wamctl.puck.ids import (
     ARM_IDS,
@@ -331,7 +329,12 @@ class SimServer:
         if self._bus is None:
             assert self._bus_spec is not None
             self._bus = open_bus(self._bus_spec)
-        self._direct = isinstance(self._bus, DirectBus)
+        # the one seam: a bus that takes a handler (the wamsim channel, sim_bus.direct) has
+        # its frames processed in the sender's thread; any other python-can bus is read by a
+        # receive thread
+        self._direct = callable(getattr(self._bus, "set_handler", None)) and callable(
+            getattr(self._bus, "send_frames", None)
+        )
         self._stop.clear()
         self._threads = []
         if self._direct:
@@ -933,79 +936,4 @@ class SimServer:
         ]
 
 
-class RemoteBridge:
-    """An embedded python-can-remote server on 127.0.0.1 for a ``virtual`` or ``wamsim`` channel.
-
-    Other processes then reach the simulated bus with
-    ``open_bus("remote:ws://127.0.0.1:PORT/")``. python-can-remote has no authentication:
-    only loopback is allowed here.
-
-    Parameters
-    ----------
-    channel : str
-        The channel name (without ``virtual:`` / ``sim:``).
-    interface : {"virtual", "wamsim"}
-        The in-process bus type the pucks are on.
-    port : int
-        TCP port, 0 for a free one (see :attr:`port`).
-    host : str
-        Must be a loopback address.
-    sim : SimServer, optional
-        Also answer the control interface (``POST /sim``, :mod:`sim_bus.control`) for it.
-
-    Raises
-    ------
-    BusError
-        If the port is busy (or cannot be bound), in one line.
-    """
-
-    def __init__(
-        self,
-        channel: str,
-        port: int = 0,
-        host: str = "127.0.0.1",
-        *,
-        interface: str = "virtual",
-        sim: SimServer | None = None,
-    ):
-        if interface not in ("virtual", "wamsim"):
-            raise ValueError(
-                f"the remote bridge serves a virtual or wamsim channel, not {interface!r}"
-            )
-        if host not in ("127.0.0.1", "localhost", "::1"):
-            raise ValueError(f"the remote bridge only binds loopback addresses, got {host!r}")
-        from can_remote import RemoteServer
-
-        try:
-            self._server = RemoteServer(host, port, interface=interface, channel=channel)
-        except OSError as exc:
-            why = "port busy" if exc.errno == errno.EADDRINUSE else (exc.strerror or str(exc))
-            raise BusError(f"cannot serve on {host}:{port}: {why}") from None
-        if sim is not None:
-            from sim_bus.control import ControlRequestHandler
-
-            self._server.RequestHandlerClass = ControlRequestHandler
-            self._server.sim = sim
-        self.host = host
-        self.port = int(self._server.server_address[1])
-        self._thread = threading.Thread(
-            target=self._server.serve_forever, name="sim-remote", daemon=True
-        )
-
-    @property
-    def url(self) -> str:
-        return f"ws://{self.host}:{self.port}/"
-
-    def start(self) -> RemoteBridge:
-        self._thread.start()
-        return self
-
-    def close(self) -> None:
-        self._server.shutdown()
-        self._server.server_close()
-        for client in list(getattr(self._server, "clients", [])):
-            try:
-                client.running = False
-            except Exception:
-                pass
-        self._thread.join(timeout=2.0)
+from sim_bus.bridge import RemoteBridge  # noqa: E402  (re-export; the bridge needs no server import)

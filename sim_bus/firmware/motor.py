@@ -450,7 +450,8 @@ class MotorPuck(PuckFirmware):
             elif value < -mt:
                 value = -mt
             v["T"] = value
-            if self.ready:
+            # self.ready, without the property calls when the puck is plainly on the bus
+            if (self.powered and not self._offline_until) or self.ready:
                 self._set_torque(value / (v.get("IPNM", 0) or 1))
 
     def control(self, t: float, dt: float) -> None:
