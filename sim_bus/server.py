@@ -471,12 +471,12 @@ class SimServer:
         # the one-pass tick (_tick_frames): group 4 is exactly the arm pucks, which have no
         # secondary encoder, and only the safety puck listens to their replies
         arm = self._members[Group.WAM]
-        plain = all(
-            type(p).secondary_count is ArmPuck.secondary_count
+        plain = arm == self.arm_pucks and all(
+            getattr(type(p), "secondary_count", None) is ArmPuck.secondary_count
             and type(p).on_get is ArmPuck.on_get
             for p in arm
         )
-        self._tick_group = arm if plain and arm == self.arm_pucks else None
+        self._tick_group = arm if plain else None
         self._tick_listeners_ok = self._members[Group.MOTOR_POSITION] == (self.safety,)
         self._aux_groups = frozenset(
             g for g, m in enumerate(self._members) if any(p.id in self._aux_ids for p in m)

@@ -88,3 +88,32 @@ def test_fault_slip_goes_through_the_world_and_clear_restores():
         s.faults.clear()
         assert not s.world.friction_scaled
         np.testing.assert_array_equal(s.world.model.geom_friction, before)
+
+
+def test_one_pass_tick_only_for_the_plain_arm_group():
+    """Another puck joining group 4 (the safety puck here) turns the one-pass tick off and
+    the per-puck path answers, the extra member included."""
+    from wamctl.bus import open_bus
+    from wamctl.puck import codec
+    from wamctl.puck.ids import Group
+
+    spec = "sim:structure-group4"
+    with SimServer(spec, lockstep=True, hand=False, auto_activate=False) as server:
+        bus = open_bus(spec)
+        try:
+            server._build_routes()
+            assert server._tick_group == server.arm_pucks
+            bus.send(codec.make_set(10, codec_prop("GRPA"), Group.WAM))
+            bus.send(codec.make_get(10, 5))  # a frame, so the routes are rebuilt
+            while bus.recv(timeout=0) is not None:
+                pass
+            server._build_routes()
+            assert server._tick_group is None
+        finally:
+            bus.shutdown()
+
+
+def codec_prop(name: str) -> int:
+    from wamctl.puck.properties import SAFETY_TABLE
+
+    return SAFETY_TABLE[name].id
