@@ -712,8 +712,9 @@ class SimServer:
         """The seven position replies of a GET P to group 4 in one pass (lock held).
 
         The common case of every tick: the group is exactly the arm pucks, all READY and on the
-        bus, no fault is active, and the safety puck is the only listener of the replies and
-        not in the middle of a cycle. Then the counts are encoded here and the safety puck
+        bus, no fault is active, no puck's ``position_frame`` is replaced on the instance (a
+        test that records every reply), and the safety puck is the only listener of the replies
+        and not in the middle of a cycle. Then the counts are encoded here and the safety puck
         overhears them in one call (:meth:`SafetyPuck.overhear_arm_positions`) — the same
         bytes and the same state changes as the per-puck path. Returns ``None`` (nothing done)
         when the case does not hold, and the caller takes the per-puck path.
@@ -736,6 +737,7 @@ class SimServer:
                 or p._offline_until
                 or p._stuck_count is not None
                 or p.values["STAT"] != ready
+                or "position_frame" in p.__dict__  # replaced on the instance (a test records)
             ):
                 return None
             raw = ((round(q[p.axis] * p._cpr) + p.offset + 0x200000) & 0x3FFFFF) - 0x200000
