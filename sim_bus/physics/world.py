@@ -437,6 +437,18 @@ class World:
         ConfigurationError
             Wrong shape or non-finite value.
         """
+        if tau_m.__class__ is list and len(tau_m) == 7:
+            # the server's per-tick call: 7 Python floats, checked without an array round trip
+            # (same test: the sum of squares must be finite)
+            s = 0.0
+            try:
+                for x in tau_m:
+                    s += x * x
+            except TypeError:
+                s = math.nan  # not numbers: the checked path below says what is wrong
+            if math.isfinite(s):
+                self._ctrl_arm[:] = tau_m
+                return
         t = np.asarray(tau_m, dtype=float)
         if t.shape != (7,) or not math.isfinite(float(np.dot(t, t))):
             raise ConfigurationError(f"arm motor torques must be 7 finite floats, got {t!r}")
