@@ -10,7 +10,10 @@ Receive path
     and dispatched through precomputed tables (node id → puck, group → member pucks, rebuilt
     only when a GRPA/B/C changes). Replies go out on the same bus; frames a puck sends to a
     group are also *overheard* by the other members of that group (the safety puck listens to
-    group 3), as on a real bus. Pucks never send unasked frames.
+    group 3), as on a real bus. Pucks never send unasked frames. The tick's GET P to group 4
+    is answered in one pass over the arm pucks (``_tick_frames``: the same bytes and state
+    changes as the per-puck path, which takes over whenever a fault or an unusual group makes
+    the one pass not apply).
 
 Clocks
     *Real time* (``lockstep=False``): physics runs on its own thread, one step per
