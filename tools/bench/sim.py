@@ -86,10 +86,17 @@ class RawHost:
         for n, c in zip(ARM_IDS, HOME, strict=True):
             self.d.send(codec.make_set(n, 48, math.floor(c)))
         self.d.send(codec.make_set(10, 42, 1))  # ZERO
+        # auto-activation follows a few position cycles; in real time on a loaded VM it can
+        # take longer than ten back-to-back ticks: keep ticking (paced) for up to 3 s
+        deadline = time.monotonic() + 3.0
         for _ in range(10):
             self.tick()
-        if self.get(10, 8) != 2:
-            raise RuntimeError("the simulated WAM did not become ACTIVE")
+        while self.get(10, 8) != 2:
+            if time.monotonic() > deadline:
+                raise RuntimeError("the simulated WAM did not become ACTIVE")
+            for _ in range(10):
+                self.tick()
+                time.sleep(0.002)
 
     def tick(self) -> None:
         # the joint PD on counts in plain floats (7 values: cheaper than numpy, and the
