@@ -164,6 +164,7 @@ class World:
         self._tool_bid = int(m.body(C.TOOL_FRAME).id)
         # view onto mjData.warning[].number (cheap to poll; cached: d.warning is slow)
         self._warn_numbers = d.warning.number
+        self._warn_zero = bytes(self._warn_numbers.nbytes)
         if self.has_hand:
             hj = [m.joint(n).id for n in C.HAND_JOINT_NAMES]
             hq = _contiguous(m.jnt_qposadr[hj])
@@ -343,7 +344,7 @@ class World:
     def _check(self) -> None:
         # MuJoCo itself flags NaN/inf/huge qpos, qvel, qacc (mjWARN_BAD*) and full buffers;
         # autoreset is disabled, so polling the warning counters catches every divergence.
-        if self._warn_numbers.any():
+        if self._warn_numbers.tobytes() != self._warn_zero:  # any counter nonzero (fast)
             d = self.data
             names = {mujoco.mjtWarning(i).name: int(c)
                      for i, c in enumerate(self._warn_numbers) if c}

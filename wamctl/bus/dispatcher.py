@@ -356,8 +356,11 @@ class Dispatcher:
             waiters = self._waiters.get(key)
             taken = False
             if waiters:
-                for w in waiters:
-                    taken = w._offer(key, msg) or taken
+                if len(waiters) == 1:
+                    taken = waiters[0]._offer(key, msg)
+                else:
+                    for w in waiters:
+                        taken = w._offer(key, msg) or taken
             if not taken:
                 self.unsolicited[key] += 1
 
@@ -392,13 +395,16 @@ class Dispatcher:
             raise BusOffError("CAN controller is bus-off (restart the interface to recover)")
 
     def _release(self, waiter: Waiter) -> None:
+        waiters = self._waiters
         with self._lock:
             for key in waiter.needed:
-                ws = self._waiters.get(key)
-                if ws and waiter in ws:
-                    ws.remove(waiter)
-                    if not ws:
-                        del self._waiters[key]
+                ws = waiters.get(key)
+                if ws:
+                    if len(ws) == 1:  # the common case: this waiter alone on the key
+                        if ws[0] is waiter:
+                            del waiters[key]
+                    elif waiter in ws:
+                        ws.remove(waiter)
 
     def set_tap(self, fn: Callable[[float, can.Message, str], None] | None) -> None:
         """See every frame: ``fn(t, msg, direction)`` for each frame sent and received.
