@@ -32,6 +32,8 @@ from collections.abc import Callable, Iterable
 
 import can
 
+from wamctl.puck.codec import data_frame
+
 __all__ = ["DirectBus", "Handler"]
 
 Handler = Callable[[can.Message], None]
@@ -55,32 +57,6 @@ def _channel(name: str) -> _Channel:
         if ch is None:
             ch = _channels[name] = _Channel()
         return ch
-
-
-def _message(ts: float, aid: int, data: bytes, chan: str, rx: bool) -> can.Message:
-    """A standard data frame, built without ``can.Message.__init__``'s argument handling.
-
-    The same attributes ``can.Message(timestamp=ts, arbitration_id=aid, is_extended_id=False,
-    data=data, channel=chan, is_rx=rx, check=False)`` sets (data as a ``bytearray``), in a
-    third of the time: the emulator builds one per reply frame.
-    """
-    m = _new_message(can.Message)
-    m.timestamp = ts
-    m.arbitration_id = aid
-    m.is_extended_id = False
-    m.is_remote_frame = False
-    m.is_error_frame = False
-    m.channel = chan
-    m.dlc = len(data)
-    m.data = bytearray(data)
-    m.is_fd = False
-    m.bitrate_switch = False
-    m.error_state_indicator = False
-    m.is_rx = rx
-    return m
-
-
-_new_message = can.Message.__new__
 
 
 class DirectBus(can.BusABC):
@@ -145,7 +121,10 @@ class DirectBus(can.BusABC):
                 continue
             if plain and msg.dlc == len(msg.data):
                 bus._deliver(
-                    _message(ts, msg.arbitration_id, msg.data, self.channel_id, bus is not self)
+                    data_frame(
+                        msg.arbitration_id, msg.data, timestamp=ts, channel=self.channel_id,
+                        is_rx=bus is not self,
+                    )
                 )
                 continue
             bus._deliver(
@@ -177,7 +156,9 @@ class DirectBus(can.BusABC):
             if bus is self and not self._receive_own:
                 continue
             rx = bus is not self
-            bus._deliver_many([_message(ts, aid, data, chan, rx) for aid, data in frames])
+            bus._deliver_many(
+                [data_frame(aid, d, timestamp=ts, channel=chan, is_rx=rx) for aid, d in frames]
+            )
         return len(frames)
 
     def recv(self, timeout: float | None = None) -> can.Message | None:

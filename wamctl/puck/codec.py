@@ -37,6 +37,7 @@ __all__ = [
     "PROP_T",
     "SET_FLAG",
     "TORQUE_HEADER",
+    "data_frame",
     "decode_ft_accel",
     "decode_ft_force",
     "decode_ft_torque",
@@ -477,13 +478,49 @@ def make_set(
     )
 
 
+def data_frame(
+    arbitration_id: int,
+    data: bytes | bytearray,
+    *,
+    timestamp: float = 0.0,
+    channel: str | None = None,
+    is_rx: bool = True,
+) -> can.Message:
+    """A standard (11-bit) data frame, built without ``can.Message.__init__``.
+
+    The same attributes as ``can.Message(timestamp=timestamp, arbitration_id=...,
+    is_extended_id=False, data=data, channel=channel, is_rx=is_rx, check=False)`` (data as a
+    ``bytearray``, DLC its length), at a third of the constructor's cost: the per-tick frames
+    (packed torques here, the emulator's replies on the wamsim channel) are built with it.
+    No checks: the caller gives an 11-bit id and at most 8 bytes.
+    """
+    m = _new_message(can.Message)
+    m.timestamp = timestamp
+    m.arbitration_id = arbitration_id
+    m.is_extended_id = False
+    m.is_remote_frame = False
+    m.is_error_frame = False
+    m.channel = channel
+    m.dlc = len(data)
+    m.data = bytearray(data)
+    m.is_fd = False
+    m.is_rx = is_rx
+    m.bitrate_switch = False
+    m.error_state_indicator = False
+    return m
+
+
+_new_message = can.Message.__new__
+_HOST_GROUP_IDS = {g: can_id(HOST_ID, g, group=True) for g in range(32)}
+
+
 def make_packed_torques(group: int, values: Sequence[float]) -> can.Message:
     """A packed torque frame to ``group`` (1: pucks 1-4, 2: pucks 5-7, 5: hand)."""
-    return can.Message(
-        arbitration_id=can_id(HOST_ID, group, group=True),
-        data=pack_torques(values),
-        is_extended_id=False,
-    )
+    ok = isinstance(group, int) and group.__class__ is not bool
+    aid = _HOST_GROUP_IDS.get(group) if ok else None
+    if aid is None:
+        aid = can_id(HOST_ID, group, group=True)  # validates (raises for a bad group)
+    return data_frame(aid, pack_torques(values))
 
 
 def make_get_positions(group: int = Group.WAM) -> can.Message:
