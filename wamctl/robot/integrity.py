@@ -52,6 +52,10 @@ import numpy as np
 
 from wamctl.errors import SensorFault
 
+#: Number of true entries of a bool array: ``x.any()`` / ``x.sum()`` / ``x.all()`` per tick
+#: at a fraction of the cost of a ufunc reduction (the update path runs these every tick).
+_count = np.count_nonzero
+
 __all__ = [
     "JOINT_COULOMB_FRICTION_MAX",
     "MOTOR_NO_LOAD_SPEED",
@@ -355,12 +359,12 @@ class ReadingIntegrity:
         tmp = self._tmp
         ok = self._ok
         dt = t - self._t_last
-        if self._all_fresh and dt <= self._fast_dt and not missing.any():
+        if self._all_fresh and dt <= self._fast_dt and not _count(missing):
             # every motor was accepted last tick and answered now: one scalar time step
             np.subtract(counts, self.acc_counts, out=tmp)
             np.abs(tmp, out=tmp)
             np.greater(tmp, self._bound_fast, out=rej)
-            if not rej.any():
+            if not _count(rej):
                 ok.fill(True)
                 np.copyto(self.acc_counts, counts)
                 self._t_last = t
@@ -383,7 +387,7 @@ class ReadingIntegrity:
         rej &= have
         np.logical_not(missing, out=ok)
         rej &= ok
-        n_rej = int(rej.sum()) if rej.any() else 0
+        n_rej = _count(rej)
         if n_rej:
             counts[rej] = self.acc_counts[rej]
             self.stats.rejected += n_rej
@@ -403,7 +407,7 @@ class ReadingIntegrity:
         np.copyto(self.acc_t, t, where=ok)
         np.copyto(self.acc_tick, tick, where=ok)
         have |= ok
-        self._all_fresh = bool(ok.all())
+        self._all_fresh = _count(ok) == ok.size
         if self._all_fresh:
             self._t_last = t
             self._tick_last = tick
@@ -445,7 +449,7 @@ class ReadingIntegrity:
         all_ok = self._all_fresh
         if not all_ok:
             same &= accepted
-        if not same.any():  # every motor moved: they all rest at the torque of now
+        if not _count(same):  # every motor moved: they all rest at the torque of now
             np.copyto(self.rest_torque, puck_torque)
             if self._still_any:
                 self.still[:] = 0
@@ -462,7 +466,7 @@ class ReadingIntegrity:
         np.abs(tmp, out=tmp)
         np.greater(tmp, self.torque_bound, out=push)
         push &= same
-        if not push.any():
+        if not _count(push):
             if self._still_any:
                 self.still[:] = 0
                 self._still_any = False
@@ -476,7 +480,7 @@ class ReadingIntegrity:
             push &= ~at_stop
         self.still += push
         self.still *= push
-        self._still_any = bool(push.any())
+        self._still_any = _count(push) != 0
         worst = int(self.still.argmax())
         if self.still[worst] >= self.stuck_ticks:
             self.stats.stuck += 1

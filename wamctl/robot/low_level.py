@@ -407,7 +407,7 @@ class LowLevelWam:
             missing[i] = False
         if short:  # a reply missing: lost or in flight (FIFO decides, see integrity)
             ig.settle([1 if frames[key] else 0 for key in slots], t_send)
-        n_missing = int(missing.sum())
+        n_missing = int(np.count_nonzero(missing))
         n_late = ig.stats.late - late0
         if debt or short:
             unsolicited = d.unsolicited
