@@ -261,21 +261,27 @@ class Dispatcher:
         for w in waiters:
             w._done.set()
 
-    def _pump_until(self, done: threading.Event, timeout: float) -> None:
-        """Read the bus on the calling (inline) thread until ``done`` is set or time runs out."""
+    def _pump_until(self, done: threading.Event | _Flag, timeout: float) -> None:
+        """Read the bus on the calling (inline) thread until ``done`` is set or time runs out.
+
+        Frames already queued when the time is up are still read (without waiting): they
+        arrived before the deadline. So a thread preempted past its deadline (a loaded host)
+        still takes the replies that are there — in lockstep on the in-process channel they
+        always are — instead of missing them for a reason that is not the bus's.
+        """
         bus = self.bus
         deadline = time.monotonic() + timeout
         while not done.is_set() and self._error is None:
             remaining = deadline - time.monotonic()
-            if remaining <= 0:
-                return
             try:
-                msg = bus.recv(timeout=remaining)
+                msg = bus.recv(timeout=remaining if remaining > 0 else 0.0)
             except BaseException as exc:
                 self._fail(exc)
                 return
             if msg is not None:
                 self._route(msg)
+            elif remaining <= 0:
+                return
 
     def drain(self) -> int:
         """Route every frame already queued on the socket, without waiting (inline reader only).
