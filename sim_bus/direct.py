@@ -32,6 +32,8 @@ from collections.abc import Callable, Iterable
 
 import can
 
+from wamctl.puck.codec import data_frame
+
 __all__ = ["DirectBus", "Handler"]
 
 Handler = Callable[[can.Message], None]
@@ -113,8 +115,17 @@ class DirectBus(can.BusABC):
         if not self._open:
             raise can.CanOperationError("Cannot operate on a closed bus")
         ts = time.time()
+        plain = not (msg.is_extended_id or msg.is_remote_frame or msg.is_error_frame)
         for bus in self._ch.buses:
             if bus is self and not self._receive_own:
+                continue
+            if plain and msg.dlc == len(msg.data):
+                bus._deliver(
+                    data_frame(
+                        msg.arbitration_id, msg.data, timestamp=ts, channel=self.channel_id,
+                        is_rx=bus is not self,
+                    )
+                )
                 continue
             bus._deliver(
                 can.Message(
@@ -141,26 +152,31 @@ class DirectBus(can.BusABC):
         frames = list(frames)
         ts = time.time()
         chan = self.channel_id
-        Message = can.Message
         for bus in self._ch.buses:
             if bus is self and not self._receive_own:
                 continue
             rx = bus is not self
             bus._deliver_many(
-                [
-                    Message(
-                        timestamp=ts,
-                        arbitration_id=aid,
-                        is_extended_id=False,
-                        data=data,
-                        channel=chan,
-                        is_rx=rx,
-                        check=False,
-                    )
-                    for aid, data in frames
-                ]
+                [data_frame(aid, d, timestamp=ts, channel=chan, is_rx=rx) for aid, d in frames]
             )
         return len(frames)
+
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        """:meth:`can.BusABC.recv`; a queued frame on a bus without filters is returned at once.
+
+        The same result as the base class (which is used whenever filters are set or the
+        queue is empty), without its per-call logging and filter pass.
+        """
+        q = self._queue
+        if self._filters is None:
+            if q:
+                try:
+                    return q.popleft()
+                except IndexError:  # taken by another reader meanwhile
+                    pass
+            elif timeout == 0 and self._open:
+                return None  # a drain's poll: nothing queued, nothing to wait for
+        return super().recv(timeout)
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
         q = self._queue

@@ -10,7 +10,10 @@ Receive path
     and dispatched through precomputed tables (node id → puck, group → member pucks, rebuilt
     only when a GRPA/B/C changes). Replies go out on the same bus; frames a puck sends to a
     group are also *overheard* by the other members of that group (the safety puck listens to
-    group 3), as on a real bus. Pucks never send unasked frames.
+    group 3), as on a real bus. Pucks never send unasked frames. The tick's GET P to group 4
+    is answered in one pass over the arm pucks (``_tick_frames``: the same bytes and state
+    changes as the per-puck path, which takes over whenever a fault or an unusual group makes
+    the one pass not apply).
 
 Clocks
     *Real time* (``lockstep=False``): physics runs on its own thread, one step per
@@ -29,9 +32,20 @@ Threads and the World
     next step it applies the torques the pucks left there. Everything that touches pucks or the
     World holds :attr:`SimServer.lock`, briefly.
 
+Firmware and faults
+    The firmware sees the server only through :class:`~sim_bus.firmware.host.PuckHost`; the
+    fault injector only through public hooks (:meth:`SimServer.put_frame`,
+    :meth:`SimServer.release_encoder`, :meth:`SimServer.encoder_stuck`, and the World's
+    :meth:`~sim_bus.physics.World.scale_friction`).
+
 Timing rules (documented for the drivers, see ``sim_bus/README.md``)
     * Wake: after SET STAT := 2 a puck drops off the bus for :attr:`SimServer.wake_delay`
-      (default 30 ms of *wall-clock* time, in both modes), then answers READY.
+      (default 30 ms), then answers READY. The firmware's delays (this one and the pendant's
+      lights) run on :meth:`SimServer.delay_clock`: wall-clock time by default, in both modes
+      (``delays="wall"``: a driver that sleeps through the wake, as libbarrett and
+      ``wamctl.robot.connect`` do, finds its pucks back); with ``delays="simulated"`` on
+      simulated time, so in lockstep a wake completes only as the driver ticks (or
+      :meth:`SimServer.advance` runs), however long or short the wall-clock waits are.
     * Safety velocity, heartbeat, escalation and the auto-activate count use *simulated* time.
 
 The arm at rest
@@ -53,7 +67,6 @@ Control interface
 
 from __future__ import annotations
 
-import errno
 import logging
 import math
 import threading
@@ -64,7 +77,6 @@ from typing import Any
 import can
 import numpy as np
 
-from sim_bus.direct import DirectBus
 from sim_bus.faults import DelayedSender, FaultInjector
 from sim_bus.firmware.base import Frame, PuckFirmware
 from sim_bus.firmware.ft import ForceTorquePuck
@@ -72,9 +84,18 @@ from sim_bus.firmware.hand import HandPuck
 from sim_bus.firmware.motor import ArmPuck, Plant
 from sim_bus.firmware.safety import Pendant, SafetyPuck
 from wamctl.bus import open_bus
-from wamctl.errors import BusError, ProtocolError
+from wamctl.errors import ProtocolError
 from wamctl.puck import codec
-from wamctl.puck.ids import ARM_IDS, HAND_IDS, SAFETY_ID, Group
+from wamctl.puck.ids import (
+    ARM_IDS,
+    FROM_MASK,
+    GROUP_FLAG,
+    HAND_IDS,
+    NODE_ID_MASK,
+    NODE_ID_WIDTH,
+    SAFETY_ID,
+    Group,
+)
 from wamctl.puck.properties import MotorMode, SafetyMode, Status
 
 __all__ = ["DEFAULT_WAKE_DELAY", "REST_DAMPING", "RemoteBridge", "SimServer", "check_period"]
@@ -144,7 +165,10 @@ class SimServer:
     faults : FaultInjector, optional
         Default: a fresh, inactive injector seeded from ``seed``.
     wake_delay : float
-        Wall-clock drop-off after SET STAT := 2 [s].
+        Drop-off after SET STAT := 2 [s], on :meth:`delay_clock`.
+    delays : {"wall", "simulated"}
+        The clock of the firmware's delays (wake drop-off, pendant lights): wall-clock time
+        (the default) or simulated time (:attr:`sim_time`).
     world : object, optional
         A ready World (or a stand-in with the same motor-side API) instead of building one.
 
@@ -183,7 +207,11 @@ class SimServer:
         faults: FaultInjector | None = None,
         wake_delay: float = DEFAULT_WAKE_DELAY,
         world: Any = None,
+        delays: str = "wall",
     ):
+        if delays not in ("wall", "simulated"):
+            raise ValueError(f"delays must be 'wall' or 'simulated', got {delays!r}")
+        self.delays = delays
         self.substeps = check_period(control_period, physics_dt)
         self.control_period = float(control_period)
         self.physics_dt = float(physics_dt)
@@ -267,6 +295,8 @@ class SimServer:
         self.pendant = Pendant(self.safety, self.lock)
 
         self._nodes: dict[int, tuple[PuckFirmware, ...]] = {}
+        self._tick_group: tuple[PuckFirmware, ...] | None = None
+        self._tick_listeners_ok = False
         self._members: list[tuple[PuckFirmware, ...]] = [()] * 32
         self._routes_dirty = True
         self._aux_ids = frozenset(pid for pid in self.pucks if pid in HAND_IDS or pid == 8)
@@ -302,7 +332,12 @@ class SimServer:
         if self._bus is None:
             assert self._bus_spec is not None
             self._bus = open_bus(self._bus_spec)
-        self._direct = isinstance(self._bus, DirectBus)
+        # the one seam: a bus that takes a handler (the wamsim channel, sim_bus.direct) has
+        # its frames processed in the sender's thread; any other python-can bus is read by a
+        # receive thread
+        self._direct = callable(getattr(self._bus, "set_handler", None)) and callable(
+            getattr(self._bus, "send_frames", None)
+        )
         self._stop.clear()
         self._threads = []
         if self._direct:
@@ -367,6 +402,27 @@ class SimServer:
             for _ in range(int(periods)):
                 self._advance(self.substeps)
 
+    def delay_clock(self) -> float:
+        """Now on the clock of the firmware's delays [s] (see ``delays``)."""
+        if self.delays == "simulated":
+            return self.sim_time
+        return time.monotonic()
+
+    def encoder_stuck(self, puck_id: int) -> bool:
+        """The stuck-encoder fault holds puck ``puck_id``'s count (the firmware asks)."""
+        return puck_id in self.faults.stuck
+
+    def release_encoder(self, puck_id: int) -> None:
+        """End the stuck-encoder fault of puck ``puck_id`` (the fault injector calls this)."""
+        p = self.pucks.get(puck_id)
+        if p is not None and hasattr(p, "unstick"):
+            with self.lock:
+                p.unstick()
+
+    def put_frame(self, msg: can.Message) -> None:
+        """Put ``msg`` on the bus now, as a device on it would (garbage and error frames)."""
+        self._raw_send(msg)
+
     def log_event(self, kind: str, detail: str = "") -> None:
         """Record an event (the firmware calls this)."""
         self.events.append((self.sim_time, kind, detail))
@@ -415,6 +471,16 @@ class SimServer:
                 members[g].append(p)
         self._members = [tuple(m) for m in members]
         self._nodes = nodes
+        # the one-pass tick (_tick_frames): group 4 is exactly the arm pucks, which have no
+        # secondary encoder, and only the safety puck listens to their replies
+        arm = self._members[Group.WAM]
+        plain = arm == self.arm_pucks and all(
+            getattr(type(p), "secondary_count", None) is ArmPuck.secondary_count
+            and type(p).on_get is ArmPuck.on_get
+            for p in arm
+        )
+        self._tick_group = arm if plain else None
+        self._tick_listeners_ok = self._members[Group.MOTOR_POSITION] == (self.safety,)
         self._aux_groups = frozenset(
             g for g, m in enumerate(self._members) if any(p.id in self._aux_ids for p in m)
         )
@@ -528,9 +594,14 @@ class SimServer:
             wait = deadline - now
             if wait > 0:
                 sleep(wait)
-            elif wait < -0.05:  # far behind (host stall): drop the lost time, don't sprint
-                self.stats["physics_overruns"] += 1
-                deadline = now
+            else:
+                # behind: still let the interpreter go after every step, so a frame waiting
+                # in the bus threads is answered now, not after the catch-up (a catch-up
+                # that never sleeps holds it for a whole switch interval, 5 ms)
+                sleep(0)
+                if wait < -0.05:  # far behind (host stall): drop the lost time, don't sprint
+                    self.stats["physics_overruns"] += 1
+                    deadline = now
 
     # ------------------------------------------------------------------ receive path
 
@@ -571,9 +642,9 @@ class SimServer:
             return
         if self._routes_dirty:
             self._build_routes()
-        src = (aid >> 5) & 0x1F
-        dst = aid & 0x1F
-        is_group = aid & 0x400
+        src = (aid & FROM_MASK) >> NODE_ID_WIDTH
+        dst = aid & NODE_ID_MASK
+        is_group = aid & GROUP_FLAG
         data = msg.data
         faults = self.faults
         if src != 0:
@@ -601,14 +672,20 @@ class SimServer:
                     self.stats["ticks"] += 1
                     if self.lockstep:
                         self._advance(self.substeps)
+                    fast = self._tick_frames(targets)
+                    if fast is not None:
+                        self._send_frames(fast)
+                        if faults.garbage_rate and faults.maybe_garbage():
+                            faults.inject_garbage(1)
+                        return
                 for p in targets:
                     if p.online and p.id not in silent:
                         out += p.on_get(prop)
             elif n == 8 and data[0] == _TORQUE_HEADER:
                 if is_group:
-                    values = codec.unpack_torques(bytes(data))
+                    values = codec.unpack_torques(data)
                     for p in targets:
-                        if p.online and p.id not in silent:
+                        if p.online and (not silent or p.id not in silent):
                             p.on_packed_torques(dst, values)
                 else:
                     self.stats["bad_frames"] += 1
@@ -634,6 +711,47 @@ class SimServer:
         if faults.garbage_rate and faults.maybe_garbage():
             faults.inject_garbage(1)
 
+    def _tick_frames(self, targets: tuple[PuckFirmware, ...]) -> list[Frame] | None:
+        """The seven position replies of a GET P to group 4 in one pass (lock held).
+
+        The common case of every tick: the group is exactly the arm pucks, all READY and on the
+        bus, no fault is active, no puck's ``position_frame`` is replaced on the instance (a
+        test that records every reply), and the safety puck is the only listener of the replies
+        and not in the middle of a cycle. Then the counts are encoded here and the safety puck
+        overhears them in one call (:meth:`SafetyPuck.overhear_arm_positions`) — the same
+        bytes and the same state changes as the per-puck path. Returns ``None`` (nothing done)
+        when the case does not hold, and the caller takes the per-puck path.
+        """
+        if targets is not self._tick_group or not self._tick_listeners_ok:
+            return None
+        faults = self.faults
+        if faults.silent or faults.stuck or faults.drop_rate:
+            return None
+        safety = self.safety
+        if safety.between_samples or not safety.online:
+            return None
+        q = self.arm_plant.q
+        frames: list[Frame] = []
+        raws: list[int] = []
+        ready = Status.READY
+        for p in targets:
+            if (
+                not p.powered
+                or p._offline_until
+                or p._stuck_count is not None
+                or p.values["STAT"] != ready
+                or "position_frame" in p.__dict__  # replaced on the instance (a test records)
+            ):
+                return None
+            raw = ((round(q[p.axis] * p._cpr) + p.offset + 0x200000) & 0x3FFFFF) - 0x200000
+            r = raw & 0x3FFFFF
+            raws.append(raw)
+            frames.append((p._pos_base, bytes((0x80 | (r >> 16), (r >> 8) & 0xFF, r & 0xFF))))
+        for p in targets:
+            p.stats["gets"] += 1
+        safety.overhear_arm_positions(raws)
+        return frames
+
     def _overhear_all(self, frames: list[Frame]) -> list[Frame]:
         """Apply the drop fault, let group members overhear what is really sent (lock held)."""
         faults = self.faults
@@ -642,8 +760,8 @@ class SimServer:
             kept = [f for f in frames if not faults.drop()]
         members = self._members
         for aid, data in kept:
-            src = (aid >> 5) & 0x1F
-            g = aid & 0x1F
+            src = (aid & FROM_MASK) >> NODE_ID_WIDTH
+            g = aid & NODE_ID_MASK
             for p in members[g]:
                 if p.id != src and p.online:
                     p.overhear(src, g, data)
@@ -681,11 +799,6 @@ class SimServer:
             if not self._stop.is_set():
                 self.stats["send_errors"] += 1
                 log.warning("sim: send of %#05x failed: %s", msg.arbitration_id, exc)
-
-    def _unstick(self, pid: int) -> None:
-        p = self.pucks.get(pid)
-        if p is not None and hasattr(p, "unstick"):
-            p.unstick()
 
     # ------------------------------------------------------------------ the resting arm
 
@@ -828,79 +941,4 @@ class SimServer:
         ]
 
 
-class RemoteBridge:
-    """An embedded python-can-remote server on 127.0.0.1 for a ``virtual`` or ``wamsim`` channel.
-
-    Other processes then reach the simulated bus with
-    ``open_bus("remote:ws://127.0.0.1:PORT/")``. python-can-remote has no authentication:
-    only loopback is allowed here.
-
-    Parameters
-    ----------
-    channel : str
-        The channel name (without ``virtual:`` / ``sim:``).
-    interface : {"virtual", "wamsim"}
-        The in-process bus type the pucks are on.
-    port : int
-        TCP port, 0 for a free one (see :attr:`port`).
-    host : str
-        Must be a loopback address.
-    sim : SimServer, optional
-        Also answer the control interface (``POST /sim``, :mod:`sim_bus.control`) for it.
-
-    Raises
-    ------
-    BusError
-        If the port is busy (or cannot be bound), in one line.
-    """
-
-    def __init__(
-        self,
-        channel: str,
-        port: int = 0,
-        host: str = "127.0.0.1",
-        *,
-        interface: str = "virtual",
-        sim: SimServer | None = None,
-    ):
-        if interface not in ("virtual", "wamsim"):
-            raise ValueError(
-                f"the remote bridge serves a virtual or wamsim channel, not {interface!r}"
-            )
-        if host not in ("127.0.0.1", "localhost", "::1"):
-            raise ValueError(f"the remote bridge only binds loopback addresses, got {host!r}")
-        from can_remote import RemoteServer
-
-        try:
-            self._server = RemoteServer(host, port, interface=interface, channel=channel)
-        except OSError as exc:
-            why = "port busy" if exc.errno == errno.EADDRINUSE else (exc.strerror or str(exc))
-            raise BusError(f"cannot serve on {host}:{port}: {why}") from None
-        if sim is not None:
-            from sim_bus.control import ControlRequestHandler
-
-            self._server.RequestHandlerClass = ControlRequestHandler
-            self._server.sim = sim
-        self.host = host
-        self.port = int(self._server.server_address[1])
-        self._thread = threading.Thread(
-            target=self._server.serve_forever, name="sim-remote", daemon=True
-        )
-
-    @property
-    def url(self) -> str:
-        return f"ws://{self.host}:{self.port}/"
-
-    def start(self) -> RemoteBridge:
-        self._thread.start()
-        return self
-
-    def close(self) -> None:
-        self._server.shutdown()
-        self._server.server_close()
-        for client in list(getattr(self._server, "clients", [])):
-            try:
-                client.running = False
-            except Exception:
-                pass
-        self._thread.join(timeout=2.0)
+from sim_bus.bridge import RemoteBridge  # noqa: E402  (re-export; the bridge needs no server import)

@@ -3,7 +3,8 @@
 What the emulated motor puck does (spec §2.4-2.6, §4.3-4.4, §8 items 3-7):
 
 * boots in STAT = RESET answering only the Monitor table; SET STAT := 2 makes it drop off the
-  bus for :attr:`SimServer.wake_delay` seconds of wall-clock time, then come back READY with
+  bus for :attr:`SimServer.wake_delay` seconds on the host's delay clock (wall-clock time, or
+  simulated time with ``SimServer(delays="simulated")``), then come back READY with
   the main-firmware table and MODE = IDLE;
 * listens to its node id and to the groups in GRPA/GRPB/GRPC; PIDX picks its slot of a packed
   torque frame;
@@ -31,7 +32,7 @@ from wamctl.puck.ids import Group
 from wamctl.puck.properties import MotorMode, Role, RoleOption, Status
 
 if TYPE_CHECKING:  # pragma: no cover
-    from sim_bus.server import SimServer
+    from sim_bus.firmware.host import PuckHost
 
 __all__ = [
     "ARM_ROLE",
@@ -204,7 +205,7 @@ class MotorPuck(PuckFirmware):
         For the puck-side position loop's gains.
     brake : float
         IDLE resistive braking [N·m·s/rad].
-    server : SimServer or None
+    server : PuckHost or None
     """
 
     braking = False
@@ -220,7 +221,7 @@ class MotorPuck(PuckFirmware):
         version: int = MOTOR_VERSION,
         rotor_inertia: float = 1e-4,
         brake: float = 0.0,
-        server: SimServer | None = None,
+        server: PuckHost | None = None,
         physics_dt: float = 0.001,
     ):
         self.axis = axis
@@ -311,7 +312,7 @@ class MotorPuck(PuckFirmware):
         if self._stuck_count is not None:
             return self._stuck_count
         c = round(self.plant.q[self.axis] * self._cpr) + self.offset
-        if self.server is not None and self.id in self.server.faults.stuck:
+        if self.server is not None and self.server.encoder_stuck(self.id):
             self._stuck_count = c
         return c
 
@@ -436,11 +437,22 @@ class MotorPuck(PuckFirmware):
         self.plant.tau[self.axis] = tau
 
     def on_packed_torques(self, group: int, values: tuple[int, int, int, int]) -> None:
-        if self.values["STAT"] != Status.READY or self.values["MODE"] != MotorMode.TORQUE:
+        v = self.values
+        if v["STAT"] != Status.READY or v["MODE"] != MotorMode.TORQUE:
             return
-        pidx = self.values.get("PIDX", 0)
+        pidx = v.get("PIDX", 0)
         if 1 <= pidx <= 4:
-            self._apply_t(values[pidx - 1])
+            # _apply_t inlined (every tick, every arm puck): clamp to MT, store T, drive
+            value = values[pidx - 1]
+            mt = abs(v.get("MT", 0))
+            if value > mt:
+                value = mt
+            elif value < -mt:
+                value = -mt
+            v["T"] = value
+            # self.ready, without the property calls when the puck is plainly on the bus
+            if (self.powered and not self._offline_until) or self.ready:
+                self._set_torque(value / (v.get("IPNM", 0) or 1))
 
     def control(self, t: float, dt: float) -> None:
         mode = self.values["MODE"]
@@ -472,7 +484,7 @@ class ArmPuck(MotorPuck):
         node_id: int,
         *,
         plant: Plant,
-        server: SimServer | None = None,
+        server: PuckHost | None = None,
         physics_dt: float = 0.001,
     ):
         super().__init__(

@@ -131,6 +131,7 @@ class World:
         self._owner: int | None = None
         self._hand_hook = False
         self._step_hooks: tuple[Callable[[World], None], ...] = ()
+        self._friction_saved: dict[int, np.ndarray] = {}
         self._bind_ids()
         self.scene.bind(self)
         self.reset()
@@ -163,6 +164,7 @@ class World:
         self._tool_bid = int(m.body(C.TOOL_FRAME).id)
         # view onto mjData.warning[].number (cheap to poll; cached: d.warning is slow)
         self._warn_numbers = d.warning.number
+        self._warn_zero = bytes(self._warn_numbers.nbytes)
         if self.has_hand:
             hj = [m.joint(n).id for n in C.HAND_JOINT_NAMES]
             hq = _contiguous(m.jnt_qposadr[hj])
@@ -342,7 +344,7 @@ class World:
     def _check(self) -> None:
         # MuJoCo itself flags NaN/inf/huge qpos, qvel, qacc (mjWARN_BAD*) and full buffers;
         # autoreset is disabled, so polling the warning counters catches every divergence.
-        if self._warn_numbers.any():
+        if self._warn_numbers.tobytes() != self._warn_zero:  # any counter nonzero (fast)
             d = self.data
             names = {mujoco.mjtWarning(i).name: int(c)
                      for i, c in enumerate(self._warn_numbers) if c}
@@ -436,6 +438,18 @@ class World:
         ConfigurationError
             Wrong shape or non-finite value.
         """
+        if tau_m.__class__ is list and len(tau_m) == 7:
+            # the server's per-tick call: 7 Python floats, checked without an array round trip
+            # (same test: the sum of squares must be finite)
+            s = 0.0
+            try:
+                for x in tau_m:
+                    s += x * x
+            except TypeError:
+                s = math.nan  # not numbers: the checked path below says what is wrong
+            if math.isfinite(s):
+                self._ctrl_arm[:] = tau_m
+                return
         t = np.asarray(tau_m, dtype=float)
         if t.shape != (7,) or not math.isfinite(float(np.dot(t, t))):
             raise ConfigurationError(f"arm motor torques must be 7 finite floats, got {t!r}")
@@ -609,6 +623,53 @@ class World:
         d.qvel[va:va + 6] = 0.0
         d.qacc_warmstart[va:va + 6] = 0.0
         mujoco.mj_forward(m, d)
+
+    # ------------------------------------------------------------------ scene objects
+    def scale_friction(self, factor: float, body: str | None = None) -> list[str]:
+        """Scale the sliding friction of a scene object's geoms by ``factor`` (< 1: it slips).
+
+        The originals are kept: the factor always applies to them, and ``factor == 1.0``
+        restores them and forgets them (the fault injector's ``slip``).
+
+        Parameters
+        ----------
+        factor : float
+            Multiplier on the original friction; 1.0 restores it.
+        body : str, optional
+            Body whose geoms change; default: every geom not on the robot (``wam``/``bhand``
+            bodies) nor the world body.
+
+        Returns
+        -------
+        list of str
+            Names of the bodies changed, sorted, each once.
+        """
+        model = self.model
+        saved = self._friction_saved
+        names = []
+        for g in range(model.ngeom):
+            bname = (
+                mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, int(model.geom_bodyid[g]))
+                or ""
+            )
+            if body is not None and bname != body:
+                continue
+            if body is None and (
+                bname.startswith(("wam", "bhand", "world")) or model.geom_bodyid[g] == 0
+            ):
+                continue
+            if g not in saved:
+                saved[g] = model.geom_friction[g].copy()
+            model.geom_friction[g] = saved[g] * factor
+            names.append(bname)
+        if factor == 1.0:
+            saved.clear()
+        return sorted(set(names))
+
+    @property
+    def friction_scaled(self) -> bool:
+        """Some geom's friction is scaled by :meth:`scale_friction` (not restored yet)."""
+        return bool(self._friction_saved)
 
     # ------------------------------------------------------------------ hand
     def _need_hand(self) -> None:

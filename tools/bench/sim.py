@@ -7,9 +7,13 @@ Prints one JSON object.
   SimServer (arm + hand, 500 Hz control, 1 kHz physics) driven by a minimal raw-frame host
   loop that does a full control cycle each tick: GET P to 0x404 through a
   :class:`wamctl.bus.Dispatcher`, the seven replies, two packed torque frames (a joint PD on
-  counts). The arm is woken, zeroed and ACTIVE (TORQUE mode) as in normal use. Target ≥ 10x
-  (stretch 20x). Also reported across two processes (``wamctl sim serve --lockstep`` over
-  python-can-remote) for information.
+  counts, in plain floats). The arm is woken, zeroed and ACTIVE (TORQUE mode) as in normal
+  use. Target ≥ 20x. Also reported: across two processes (``wamctl sim serve --lockstep`` over
+  python-can-remote), and ``driver_lockstep_factor``, the real driver's loop (connect,
+  LoopRunner with a LockstepClock, JointHold + torque limits + the velocity filter).
+* ``tick_budget_us`` / ``driver_tick_budget_us``: where a tick's time goes, µs per stage
+  (physics, emulator decode/dispatch, firmware, transport, host codec, dispatcher, and for the
+  driver its update/command path, estimator, blocks, dynamics), from one instrumented run.
 * ``realtime_cpu_share``: CPU time of a real-time ``wamctl sim serve`` process divided by wall
   time, idle and while a host in this process runs a 500 Hz control cycle against it
   (reported, no target; it includes python-can-remote's threads).
@@ -29,7 +33,8 @@ import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+if not os.environ.get("PYTHONPATH"):  # PYTHONPATH picks the tree (main's, for a side by side)
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import numpy as np
@@ -42,6 +47,7 @@ from wamctl.puck.ids import ARM_IDS, Group
 
 KEYS = [(n, Group.MOTOR_POSITION) for n in ARM_IDS]
 HOME = C.J2MP_WAM7W @ np.asarray(C.HOME_WAM7W) * 4096 / (2 * math.pi)
+HOME_L = [float(x) for x in HOME]
 
 
 class RawHost:
@@ -80,18 +86,29 @@ class RawHost:
         for n, c in zip(ARM_IDS, HOME, strict=True):
             self.d.send(codec.make_set(n, 48, math.floor(c)))
         self.d.send(codec.make_set(10, 42, 1))  # ZERO
+        # auto-activation follows a few position cycles; in real time on a loaded VM it can
+        # take longer than ten back-to-back ticks: keep ticking (paced) for up to 3 s
+        deadline = time.monotonic() + 3.0
         for _ in range(10):
             self.tick()
-        if self.get(10, 8) != 2:
-            raise RuntimeError("the simulated WAM did not become ACTIVE")
+        while self.get(10, 8) != 2:
+            if time.monotonic() > deadline:
+                raise RuntimeError("the simulated WAM did not become ACTIVE")
+            for _ in range(10):
+                self.tick()
+                time.sleep(0.002)
 
     def tick(self) -> None:
+        # the joint PD on counts in plain floats (7 values: cheaper than numpy, and the
+        # bench measures the emulator and the bus path, not the host's arithmetic)
         r = self.d.request(self.get_p, KEYS, timeout=1.0)
-        c = np.array([codec.decode_position(r[k].data) for k in KEYS], dtype=float)
-        v = np.zeros(7) if self.prev is None else c - self.prev
+        c = [codec.decode_position(r[k].data) for k in KEYS]
+        prev = self.prev if self.prev is not None else c
         self.prev = c
-        cmd = np.clip(1.0 * (HOME - c) - 10.0 * v, -1500, 1500)
-        t = [math.floor(x) for x in cmd]
+        t = []
+        for h, x, p in zip(HOME_L, c, prev, strict=True):
+            u = 1.0 * (h - x) - 10.0 * (x - p)
+            t.append(math.floor(1500.0 if u > 1500.0 else (-1500.0 if u < -1500.0 else u)))
         self.d.send(codec.make_packed_torques(Group.LOWER_WAM, t[:4]))
         self.d.send(codec.make_packed_torques(Group.UPPER_WAM, t[4:]))
 
@@ -108,6 +125,7 @@ def lockstep_in_process(ticks: int, repeats: int, transport: str = "sim") -> dic
     from sim_bus.server import SimServer
 
     factors = []
+    cpu = []
     for r in range(repeats):
         spec = f"{transport}:bench-sim-{os.getpid()}-{r}"
         with SimServer(spec, lockstep=True, seed=r, hand=True) as server:
@@ -117,13 +135,86 @@ def lockstep_in_process(ticks: int, repeats: int, transport: str = "sim") -> dic
                 t_sim0 = server.sim_time
                 with host.d.inline():  # the host reads the bus itself, as the control loop does
                     t0 = time.perf_counter()
+                    c0 = time.thread_time()
                     for _ in range(ticks):
                         host.tick()
                     wall = time.perf_counter() - t0
+                    c = time.thread_time() - c0
                 factors.append((server.sim_time - t_sim0) / wall)
+                cpu.append((server.sim_time - t_sim0) / c)
             finally:
                 host.close()
-    return {"median": float(np.median(factors)), "runs": [round(f, 2) for f in factors]}
+    return {
+        "median": float(np.median(factors)),
+        "runs": [round(f, 2) for f in factors],
+        "cpu_median": float(np.median(cpu)),
+    }
+
+
+def lockstep_budget(ticks: int) -> dict:
+    """µs per tick by stage for the raw host (one instrumented run, see _tick_budget)."""
+    from _tick_budget import Budget, emulator_stages, host_stages
+
+    from sim_bus.server import SimServer
+
+    spec = f"sim:bench-budget-{os.getpid()}"
+    with SimServer(spec, lockstep=True, seed=0, hand=True):
+        host = RawHost(spec)
+        try:
+            host.bring_up()
+            with host.d.inline(), Budget({**emulator_stages(), **host_stages()}) as b:
+                t0 = time.perf_counter()
+                for _ in range(ticks):
+                    host.tick()
+                wall = time.perf_counter() - t0
+        finally:
+            host.close()
+    out = b.per_tick_us(wall, ticks)
+    out["host_control"] = out.pop("other")
+    return out
+
+
+def driver_lockstep(ticks: int, budget: bool = False) -> dict:
+    """The real driver in lockstep: connect, JointHold + torque limits + the arm estimator.
+
+    ``wamctl.control.LoopRunner`` with a ``LockstepClock`` on the ``sim:`` channel, arm + hand
+    (as the experiments run). Returns the factor, or with ``budget`` the µs per tick by stage.
+    """
+    from _tick_budget import Budget, driver_stages, emulator_stages, host_stages
+
+    from sim_bus.server import SimServer
+    from wamctl.control import JointHold, LockstepClock, LoopRunner
+    from wamctl.control.apps import arm_estimator, arm_torque_limits
+    from wamctl.dynamics import WamDynamics
+    from wamctl.robot import connect
+
+    dyn = WamDynamics()
+    spec = f"sim:bench-driver-{os.getpid()}-{int(budget)}"
+    with SimServer(spec, lockstep=True, seed=0, hand=True) as server:
+        bus = open_bus(spec)
+        d = Dispatcher(bus)
+        try:
+            robot = connect(d, wake_settle=0.05, ft=False)
+            robot.activate(5.0)
+            wam = robot.wam
+            goal = np.asarray(C.HOME_WAM7W) + 0.05
+            runner = LoopRunner(wam, [JointHold(dyn, q_goal=goal), arm_torque_limits(wam)],
+                                LockstepClock(), estimator=arm_estimator(wam, 0.002))
+            stages = {**emulator_stages(), **host_stages(), **driver_stages()} if budget else {}
+            with Budget(stages) as b:
+                t_sim0 = server.sim_time
+                t0 = time.perf_counter()
+                runner.run(ticks=ticks, timeout=600)
+                wall = time.perf_counter() - t0
+            factor = (server.sim_time - t_sim0) / wall
+        finally:
+            d.close()
+            bus.shutdown()
+    if budget:
+        out = b.per_tick_us(wall, ticks)
+        out["loop_other"] = out.pop("other")
+        return out
+    return {"factor": factor}
 
 
 def _spawn(*args: str) -> tuple[subprocess.Popen, dict]:
@@ -213,17 +304,22 @@ def main(argv: list[str] | None = None) -> int:
 
     inproc = lockstep_in_process(ticks, repeats, "sim")
     inproc_virtual = lockstep_in_process(ticks, repeats, "virtual")
+    budget = lockstep_budget(ticks)
+    driver = driver_lockstep(ticks)
+    driver_budget = driver_lockstep(ticks, budget=True)
     two = lockstep_two_processes(ticks)
     cpu = realtime_cpu(seconds)
     f = inproc["median"]
     out = {
-        "lockstep_realtime_factor": target(f, 10, higher_is_better=True, unit="sim s / wall s"),
-        "lockstep_realtime_factor_stretch": target(
-            f, 20, higher_is_better=True, unit="sim s / wall s"
-        ),
+        "lockstep_realtime_factor": target(f, 20, higher_is_better=True, unit="sim s / wall s"),
         "lockstep_runs": inproc["runs"],
+        "lockstep_cpu_factor": round(inproc["cpu_median"], 2),
+        "lockstep_us_per_tick": round(0.002 / f * 1e6, 1),
+        "tick_budget_us": budget,
         "lockstep_virtual_bus_factor": round(inproc_virtual["median"], 2),
         "lockstep_virtual_bus_runs": inproc_virtual["runs"],
+        "driver_lockstep_factor": round(driver["factor"], 2),
+        "driver_tick_budget_us": driver_budget,
         "lockstep_two_process_factor": round(two, 2),
         "realtime_cpu_share": cpu,
         "conditions": conditions(
@@ -232,7 +328,13 @@ def main(argv: list[str] | None = None) -> int:
             control_period=0.002,
             physics_dt=0.001,
             hand=True,
-            host="raw frames, Dispatcher (inline reader): GET P 0x404, 7 replies, 2 packed torque frames per tick",
+            host="raw frames, Dispatcher (inline reader): GET P 0x404, 7 replies, 2 packed "
+            "torque frames per tick, a joint PD on counts in plain floats",
+            driver="wamctl.robot.connect + LoopRunner(LockstepClock): JointHold + torque "
+            "limits + the arm's velocity filter",
+            budget="µs per tick by stage, exclusive, from one instrumented run (the wrappers "
+            "add ~1 µs per call); total is that run's; the factor comes from the timed runs",
+            cpu_factor="simulated s per CPU s of the thread: less sensitive to a loaded VM",
             transport="target on the in-process wamsim channel (sim:NAME, the default of --sim); "
             "python-can virtual reported beside it",
             realtime_window_s=seconds,
