@@ -286,7 +286,8 @@ def _read(path: Path) -> tuple[dict, dict]:
     try:
         with np.load(path, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
-    except (zipfile.BadZipFile, OSError, EOFError, zlib.error) as exc:
+    except (zipfile.BadZipFile, OSError, EOFError, zlib.error, NotImplementedError) as exc:
+        # NotImplementedError: zipfile's answer to a corrupted version or compression field
         raise SkillFileError(f"{path}: corrupted archive ({exc})") from exc
     except ValueError as exc:  # object arrays, bad .npy headers
         raise SkillFileError(f"{path}: malformed array entry ({exc})") from exc
