@@ -42,7 +42,10 @@ name — is a :class:`~wamctl.errors.ConfigurationError` that names the file, th
 Channels and their widths (``learning.Demonstration`` channels written by
 :func:`wamctl.record.load_demonstration`): ``tool_position`` 3 (m, base frame),
 ``tool_orientation`` 4 (quaternion x y z w), ``joint_angles`` 7 (rad), ``hand`` 4 (finger
-angles, rad), ``strain`` 3 (strain-gauge counts), ``object:<name>`` 7 (position + quaternion).
+angles, rad), ``strain`` 3 (strain-gauge counts), ``object:<name>`` 7 (position + quaternion);
+derived from the tracked objects ``cylinder_top`` and ``cylinder_bottom``
+(:mod:`wamctl.playback.object_features`): ``cylinder_length`` 1, ``cylinder_inclination`` 1,
+``cylinder_rotation`` 1, ``tool_from_cylinder`` 3.
 The task space ``hand`` is the channel ``hand``.
 """
 
@@ -75,7 +78,11 @@ SPACES = ("tool_position", "tool_orientation", "hand")
 HAND_COMMANDS = ("open", "close", "spread")
 #: Observation channels (besides ``object:<name>``) and their widths.
 CHANNEL_WIDTHS = {"tool_position": 3, "tool_orientation": 4, "joint_angles": 7, "hand": 4,
-                  "strain": 3}
+                  "strain": 3,
+                  # derived from the tracked cylinder's two end sensors and the tool position
+                  # (wamctl.playback.object_features): teaching data and playback alike
+                  "cylinder_length": 1, "cylinder_inclination": 1, "cylinder_rotation": 1,
+                  "tool_from_cylinder": 3}
 CHANNELS = tuple(CHANNEL_WIDTHS)
 OBJECT_PREFIX = "object:"
 OBJECT_WIDTH = 7

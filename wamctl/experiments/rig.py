@@ -196,7 +196,8 @@ class SimRig:
     def teach(self, task: Any, library: Any, rec_dir: str | Path, *, seed: int,
               metadata: dict[str, Any] | None = None, timeout: float = 400.0,
               human_factory: Callable[..., Any] | None = None,
-              on_tick: Callable[[Any, Any], None] | None = None) -> TeachResult:
+              on_tick: Callable[[Any, Any], None] | None = None,
+              tracker: Callable[[], Any] | None = None) -> TeachResult:
         """The virtual human teaches ``task.demonstrations`` demonstrations in teach mode.
 
         The arm is first moved (joint space, not recorded) to the task's start with the hand
@@ -221,6 +222,9 @@ class SimRig:
             ``sim_bus.human.VirtualHuman``.
         on_tick : callable, optional
             ``on_tick(state, human)`` every tick (e.g. to inject a fault).
+        tracker : callable, optional
+            ``tracker() -> {name: array (7,)}``: object poses recorded with the demonstration
+            (:class:`wamctl.teach.TeachMode`).
         """
         from wamctl.playback.mode import JointMoveMode
         from wamctl.record import RecordingWriter
@@ -242,7 +246,8 @@ class SimRig:
         # lockstep: a full recorder ring waits for the writer (simulated time waits too)
         writer = functools.partial(RecordingWriter, when_full="wait")
         teach = TeachMode(self.dynamics, library, Path(rec_dir), hand=self.hand,
-                          dispatcher=self.dispatcher, metadata=meta, writer_factory=writer)
+                          dispatcher=self.dispatcher, metadata=meta, writer_factory=writer,
+                          tracker=tracker)
         switch = ModeSwitch(teach)
         q_start = self.start_joints(task.start, task.orientation)
         to_start = JointMoveMode(self.dynamics, switch, teach, q_start)

@@ -13,8 +13,10 @@ goals),
 ``joint_angles`` from ``state.q``; ``hand`` (4 finger angles) and ``strain`` (3) from
 :attr:`hand_q` / :attr:`strain`, which the play mode refreshes from the hand every few ticks;
 ``object:<name>`` (7) from ``tracker()`` (a channel fed from outside the loop, e.g. the
-simulator's tracker or a motion-capture client). A channel the block cannot fill is a
-:class:`~wamctl.errors.ConfigurationError` at construction, not a surprise in the loop.
+simulator's tracker or a motion-capture client); the derived cylinder channels
+(:mod:`wamctl.playback.object_features`) from the tracked ``cylinder_top`` /
+``cylinder_bottom`` and the tool position, with the same functions as the teaching data. A
+channel the block cannot fill is a :class:`~wamctl.errors.ConfigurationError` at construction, not a surprise in the loop.
 
 Each MP's learned goal is the concatenation of its task spaces' values (the library's
 ``space`` order): its controller pulls ``tool_position`` and ``tool_orientation`` to the
@@ -34,6 +36,7 @@ import numpy as np
 from wamctl.dynamics.rotations import matrix_from_quaternion, quaternion_from_matrix
 from wamctl.errors import ConfigurationError
 from wamctl.mp_library import OBJECT_PREFIX, LibraryMP, channel_width
+from wamctl.playback import object_features
 from wamctl.playback.controller import MPController
 
 __all__ = ["SkillBlock", "Switch", "goal_parts"]
@@ -116,7 +119,7 @@ class SkillBlock:
         self._slices: list[tuple[str, int, int]] = []
         o = 0
         for ch, w in layout:
-            if ch.startswith(OBJECT_PREFIX):
+            if ch.startswith(OBJECT_PREFIX) or ch in object_features.DERIVED_WIDTHS:
                 if tracker is None:
                     raise ConfigurationError(
                         f"the skill observes {ch!r}: give a tracker of the object poses")
@@ -211,6 +214,7 @@ class SkillBlock:
             for k, v in (self.tracker() or {}).items():
                 self.objects[k] = np.asarray(v, dtype=float)
         obs = self.obs
+        derived: dict[str, np.ndarray] | None = None
         for ch, lo, hi in self._slices:
             if ch == "tool_position":
                 obs[lo:hi] = x
@@ -222,6 +226,13 @@ class SkillBlock:
                 obs[lo:hi] = self.hand_q
             elif ch == "strain":
                 obs[lo:hi] = self.strain
+            elif ch in object_features.DERIVED_WIDTHS:
+                if derived is None:
+                    top, bottom = (self.objects.get(n) for n in object_features.SOURCES)
+                    derived = {} if top is None or bottom is None else \
+                        object_features.cylinder_features(top, bottom, x)
+                if ch in derived:
+                    obs[lo:hi] = derived[ch]
             else:
                 v = self.objects.get(ch[len(OBJECT_PREFIX):])
                 if v is not None:

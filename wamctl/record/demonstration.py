@@ -14,6 +14,9 @@ are dropped). Channels:
                                sample (the first one before it); omitted without hand messages
 ``strain``             (n, 3)  the same for the strain gauges
 ``object:<name>``      (n, 7)  each tracked object, held the same way
+``cylinder_*``,        (n, w)  derived from ``object:cylinder_top`` / ``object:cylinder_bottom``
+``tool_from_cylinder``         and ``tool_position`` when both are tracked
+                               (:mod:`wamctl.playback.object_features`)
 =====================  ======  ================================================================
 """
 
@@ -134,6 +137,12 @@ def load_demonstration(
         channels["strain"] = _hold(rec.hand_times, rec.hand_strain, t)
     for obj, (ot, poses) in sorted(rec.tracker.items()):
         channels[f"object:{obj}"] = _hold(ot, poses, t)
+    from wamctl.playback import object_features
+
+    top, bottom = (f"object:{n}" for n in object_features.SOURCES)
+    if top in channels and bottom in channels:
+        channels.update(object_features.cylinder_features(channels[top], channels[bottom],
+                                                          channels["tool_position"]))
     if name is None:
         name = p.stem if index == 0 else f"{p.stem}#{index}"
     demo = Demonstration(t, channels, lab, name=name, meta={

@@ -94,6 +94,7 @@ class CylinderScene(Scene):
             quat = np.empty(4)
             mujoco.mju_mulQuat(quat, q_yaw, q_pitch)
             pos = [x, y, r]
+        self.start_pos, self.start_quat = np.array(pos, float), np.array(quat, float)
         body = spec.worldbody.add_body(name="cylinder", pos=list(pos), quat=list(quat))
         body.add_freejoint(name="cylinder_free")
         g = body.add_geom(name="cylinder_geom", type=mujoco.mjtGeom.mjGEOM_CYLINDER,
@@ -116,6 +117,32 @@ class CylinderScene(Scene):
         T[:3, :3] = d.xmat[self._bid].reshape(3, 3)
         T[:3, 3] = d.xpos[self._bid]
         return T
+
+    def put_back(self, world) -> None:
+        """The cylinder back at its initial pose, at rest (ground truth; the person re-placing
+        it after a slip)."""
+        world.set_body_pose("cylinder", self.start_pos, self.start_quat)
+
+    def lifted(self, world) -> float:
+        """How far the cylinder's centre is above its initial height [m] (ground truth)."""
+        return float(world.data.xpos[self._bid][2] - self.start_pos[2])
+
+    def tracker_ends(self, world) -> dict[str, np.ndarray]:
+        """Two tracker sensors, at the centres of the main cylinder's end faces.
+
+        Returns
+        -------
+        dict
+            ``{"cylinder_top": T, "cylinder_bottom": T}``, each (4, 4) world <- sensor, the
+            sensor's axes those of the cylinder frame; ``cylinder_top`` on the marked end
+            (under its cap). Each gets its own noise draw, as :meth:`tracker_pose`.
+        """
+        out = {}
+        for name, sign in (("cylinder_top", 1.0), ("cylinder_bottom", -1.0)):
+            T = self.tracker_pose(world)
+            T[:3, 3] += sign * 0.5 * self.length * T[:3, 2]
+            out[name] = T
+        return out
 
     def tracker_pose(self, world) -> np.ndarray:
         """Noisy tracked pose (world <- cylinder), shape (4, 4); see class notes."""
