@@ -25,8 +25,10 @@ the cylinder's top (the hand feels it stop) or at the goal (the 8 cm one).
 A slip (the experiment lowers the cylinder's friction while it is lifted) is seen by the
 person as the cylinder sinking in the hand (:func:`slipping`): the lift is left at once, the
 next step is ``home`` (hand opens, back to the start) and the task starts again — no error
-MP, the same MPs again. Step names are unique in a :class:`~sim_bus.human.HumanTask`, so a
-repeated MP is a step ``name#k``; :class:`CylinderHuman` marks it as ``name``.
+MP, the same MPs again. If nothing slips (the lift brings the cylinder up), the
+demonstration ends with that lift. Step names are unique in a
+:class:`~sim_bus.human.HumanTask`, so a repeated MP is a step ``name#k``;
+:class:`CylinderHuman` marks it as ``name``.
 
 Twists (wrist angle about the tool axis): lying cylinders get the wrist angle of their half
 of rotations (``rotation < 0``: :data:`TWIST_A`, else :data:`TWIST_B`): the fingers close
@@ -140,7 +142,18 @@ class CylinderHuman(VirtualHuman):
         self._leave = dict(task.leave_if)
         self._contact = set(task.until_contact)
         self._still_since = math.nan
+        self._slip_now = False
         self.slips_felt = 0
+
+    def _enter_step(self, k: int, t: float) -> None:
+        # a retry (``home#k``) follows only a felt slip; a lift that went up with the
+        # cylinder ends the demonstration
+        if "#" in self.task.steps[k].name and mp_of(self.task.steps[k].name) == "home" \
+                and not self._slip_now:
+            self._end_demo(t)
+            return
+        self._slip_now = False
+        super()._enter_step(k, t)
 
     def _press(self, t: float, cmd: dict) -> bool:
         if cmd.get("cmd") == "mark":
@@ -152,6 +165,7 @@ class CylinderHuman(VirtualHuman):
         cond = self._leave.get(self.task.steps[k].name)
         if cond is not None and k + 1 < len(self.task.steps) and cond(self.world):
             self.slips_felt += 1
+            self._slip_now = True
             self._logs[-1].timeouts.append(f"{self.task.steps[k].name}:slip")
             self._enter_step(k + 1, t)
             return

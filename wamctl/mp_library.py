@@ -45,7 +45,7 @@ Channels and their widths (``learning.Demonstration`` channels written by
 angles, rad), ``strain`` 3 (strain-gauge counts), ``object:<name>`` 7 (position + quaternion);
 derived from the tracked objects ``cylinder_top`` and ``cylinder_bottom``
 (:mod:`wamctl.playback.object_features`): ``cylinder_length`` 1, ``cylinder_inclination`` 1,
-``cylinder_rotation`` 1, ``tool_from_cylinder`` 3.
+``cylinder_rotation`` 1, ``tool_from_cylinder`` 3; ``strain_kilocounts`` 3 (``strain`` / 1000).
 The task space ``hand`` is the channel ``hand``.
 """
 
@@ -82,7 +82,7 @@ CHANNEL_WIDTHS = {"tool_position": 3, "tool_orientation": 4, "joint_angles": 7, 
                   # derived from the tracked cylinder's two end sensors and the tool position
                   # (wamctl.playback.object_features): teaching data and playback alike
                   "cylinder_length": 1, "cylinder_inclination": 1, "cylinder_rotation": 1,
-                  "tool_from_cylinder": 3}
+                  "tool_from_cylinder": 3, "strain_kilocounts": 3}
 CHANNELS = tuple(CHANNEL_WIDTHS)
 OBJECT_PREFIX = "object:"
 OBJECT_WIDTH = 7

@@ -30,6 +30,7 @@ any of them.
 
 from __future__ import annotations
 
+import itertools
 import math
 import tempfile
 from pathlib import Path
@@ -52,6 +53,13 @@ LENGTHS = (0.08, 0.16, 0.24)
 #: Friction factor of the injected slip; it starts once the cylinder is this high [m].
 SLIP_FACTOR = 0.02
 SLIP_AT = 0.015
+#: Bodies whose friction the slip lowers: MuJoCo takes the larger friction of two touching
+#: geoms, and the fingers' (1.0) is above the cylinder's (0.9), so lowering the cylinder's
+#: alone changes nothing; the fingers and palm are lowered with it (restored after).
+SLIP_BODIES = ("cylinder", "bhand_palm", "bhand_f1_inner", "bhand_f1_outer", "bhand_f2_inner",
+               "bhand_f2_outer", "bhand_f3_inner", "bhand_f3_outer")
+#: A slip occurred (ground truth) when the cylinder sank this far in the hand [m].
+SLIP_SANK = 0.015
 #: Success: lifted this far [m] for this long [s].
 LIFTED = 0.08
 HOLD = 0.5
@@ -121,19 +129,31 @@ class _Slipper:
 
     def __init__(self, rig: Any, armed: bool) -> None:
         self.rig, self.armed = rig, bool(armed)
-        self.injected = self.restored = self.put_back = False
+        self.injected = self.restored = self.put_back = self.occurred = False
         self.t_injected = math.nan
+        self._offset = math.nan
 
     def update(self, t: float, active: str | None, tool: np.ndarray) -> None:
         world = self.rig.world
         scene = world.scene
+        faults = self.rig.server.faults
         if self.armed and not self.injected and active == "lift" \
                 and scene.lifted(world) > SLIP_AT:
-            self.rig.server.faults.slip(SLIP_FACTOR, "cylinder")
+            for body in SLIP_BODIES:
+                faults.slip(SLIP_FACTOR, body)
             self.injected, self.t_injected = True, t
+            self._offset = float(tool[2] - world.data.xpos[scene._bid][2])
+        if self.injected and not self.occurred and not self.restored:
+            # ground truth: the cylinder sank in the hand (it really slipped)
+            off = float(tool[2] - world.data.xpos[scene._bid][2])
+            self.occurred = off - self._offset > SLIP_SANK
         elif self.injected and not self.put_back and active == "home":
             if not self.restored:
-                self.rig.server.faults.slip(1.0, "cylinder")
+                # slip(1.0) restores only the bodies it would change by default (not the
+                # hand's) and forgets the rest: restore body by body, clearing last
+                for body in SLIP_BODIES[1:]:
+                    faults.slip(1.0 + 1e-12, body)
+                faults.slip(1.0, SLIP_BODIES[0])
                 self.restored = True
             if float(np.linalg.norm(tool - scene.start_pos)) > AWAY:
                 scene.put_back(world)
@@ -169,6 +189,7 @@ def teach_job(index: int, config: dict[str, Any], slip: bool, seed: int, rec_dir
         human = taught.human
         return {"file": taught.files[0], "approach": task.approach, "marks": task.marks,
                 "slip": bool(slip), "slip_injected": slipper.injected,
+                "slip_occurred": slipper.occurred,
                 "slips_felt": int(human.slips_felt), "final_lift_m": round(lifted, 4),
                 "timeouts": [t for lg in human.log for t in lg["timeouts"]],
                 "config": dict(config)}
@@ -179,7 +200,7 @@ def _judge_transitions(seq: list[str], approach: str, slip: bool) -> tuple[int, 
     ``close`` → ``lift``; ``lift`` → ``home`` is right once, and only with a slip."""
     right = total = 0
     returns = 0
-    for a, b in zip(seq, seq[1:], strict=False):
+    for a, b in itertools.pairwise(seq):
         total += 1
         if a == "home":
             ok = b == approach
@@ -236,7 +257,8 @@ def trial_job(skill_path: str, config: dict[str, Any], slip: bool, seed: int) ->
         total += 1
     return {"success": success, "transitions_right": right, "transitions": total,
             "sequence": seq, "approach": approach, "slip_injected": slipper.injected,
-            "recovered": bool(slipper.injected and success),
+            "slip_occurred": slipper.occurred,
+            "recovered": bool(slipper.occurred and success),
             "max_lift_m": round(st_["max_lift"], 4)}
 
 
@@ -257,6 +279,7 @@ def _aggregate(rows: list[dict[str, Any]]) -> dict[str, Any]:
     return cell(None if not tr else sum(r["transitions_right"] for r in rows) / tr,
                 None if not rows else sum(r["success"] for r in rows) / len(rows),
                 slips_injected=sum(r["slip_injected"] for r in rows),
+                slips_occurred=sum(r["slip_occurred"] for r in rows),
                 slips_recovered=sum(r["recovered"] for r in rows))
 
 
@@ -291,7 +314,7 @@ def run(options: ExperimentOptions, pool: Any) -> dict[str, Any]:
 
     by_set: dict[str, dict[str, dict[str, Any]]] = {}
     results: dict[str, dict[str, Any]] = {}
-    slips_inj = slips_rec = 0
+    slips_inj = slips_occ = slips_rec = 0
     fails_lying16: dict[str, dict[str, int]] = {}
     for i, (k, g, c, _) in enumerate(skills):
         rows = res[i * trials:(i + 1) * trials]
@@ -301,6 +324,7 @@ def run(options: ExperimentOptions, pool: Any) -> dict[str, Any]:
         if k == n:
             results.setdefault(g, {})[c] = ce
             slips_inj += ce["slips_injected"]
+            slips_occ += ce["slips_occurred"]
             slips_rec += ce["slips_recovered"]
             l16 = [r for r, j in zip(rows, range(trials), strict=True)
                    if trial_cfg[j]["pose"] == "lying" and abs(trial_cfg[j]["length"] - 0.16) < 1e-9]
@@ -310,10 +334,12 @@ def run(options: ExperimentOptions, pool: Any) -> dict[str, Any]:
             ce["trial_sequences"] = [r["sequence"] for r in rows]
     report = {"experiment": NAME, "seed": seed, "demos": n, "trials": trials,
               "results": results, "by_training_set": by_set,
-              "slips_injected": slips_inj, "slips_recovered": slips_rec,
+              "slips_injected": slips_inj, "slips_occurred": slips_occ,
+              "slips_recovered": slips_rec,
               "demonstrations": [{k: t[k] for k in ("approach", "slip", "slip_injected",
-                                                    "slips_felt", "final_lift_m", "marks",
-                                                    "timeouts")} for t in taught],
+                                                    "slip_occurred", "slips_felt",
+                                                    "final_lift_m", "timeouts")}
+                                 for t in taught],
               "conditions": {"trial_configs": trial_cfg, "slip_factor": SLIP_FACTOR,
                              "lifted_m": LIFTED, "out_dir": str(out_dir)}}
     if options.plots is not None:

@@ -89,7 +89,8 @@ class PlayMode(Mode):
         self.hand_every = max(2, int(hand_every))
         self.stats = stats
         chans = {ch for ch, _ in skill.layout_}
-        self._reads_hand = hand is not None and bool(chans & {"hand", "strain"})
+        self._reads_hand = hand is not None and bool(
+            chans & {"hand", "strain", "strain_kilocounts"})
         self._lock = threading.Lock()
         self._requests: list[str] = []
         self.state = "ready"

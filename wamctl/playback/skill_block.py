@@ -16,7 +16,8 @@ goals),
 simulator's tracker or a motion-capture client); the derived cylinder channels
 (:mod:`wamctl.playback.object_features`) from the tracked ``cylinder_top`` /
 ``cylinder_bottom`` and the tool position, with the same functions as the teaching data. A
-channel the block cannot fill is a :class:`~wamctl.errors.ConfigurationError` at construction, not a surprise in the loop.
+channel the block cannot fill is a :class:`~wamctl.errors.ConfigurationError` at
+construction, not a surprise in the loop.
 
 Each MP's learned goal is the concatenation of its task spaces' values (the library's
 ``space`` order): its controller pulls ``tool_position`` and ``tool_orientation`` to the
@@ -226,6 +227,8 @@ class SkillBlock:
                 obs[lo:hi] = self.hand_q
             elif ch == "strain":
                 obs[lo:hi] = self.strain
+            elif ch == "strain_kilocounts":
+                obs[lo:hi] = object_features.strain_kilocounts(self.strain)
             elif ch in object_features.DERIVED_WIDTHS:
                 if derived is None:
                     top, bottom = (self.objects.get(n) for n in object_features.SOURCES)
