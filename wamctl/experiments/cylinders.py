@@ -248,7 +248,8 @@ def trial_job(skill_path: str, config: dict[str, Any], slip: bool, seed: int) ->
                 st_["since"] = math.nan
 
         played = rig.play(skill, lib, q_start=q_start, tracker=_tracker(rig.world),
-                          on_tick=on_tick, max_seconds=PLAY_SECONDS, final_hold=0.5)
+                          on_tick=on_tick, max_seconds=PLAY_SECONDS, final_hold=0.5,
+                          read_hand_on_start=True, init_hand=True)
         seq = [str(s.label) for s in played.switches]
     grasps = [m for m in seq if m in hc.APPROACH_MPS]
     right, total = _judge_transitions(seq, approach, slipper.injected)

@@ -61,6 +61,10 @@ class PlayMode(Mode):
     hand_every : int
         Ticks between hand reads (finger angles and strain alternate) for the ``hand`` and
         ``strain`` channels; reads happen only if the skill observes them.
+    read_hand_on_start : bool
+        Read the finger angles and strain gauges once when a run begins, so the first
+        decisions see them (otherwise they are zeros until the first periodic read: a
+        strain-gauge feature would start ~2000 counts off).
     stats : callable, optional
         ``stats() -> dict`` for ``status`` (the loop's tick statistics).
     controller_options : dict, optional
@@ -76,7 +80,7 @@ class PlayMode(Mode):
                  quit_when_done: bool = False, max_seconds: float | None = None,
                  hand_every: int = 25, stats: Callable[[], dict[str, Any]] | None = None,
                  controller_options: Mapping[str, Any] | None = None,
-                 done_tolerance: float = 0.01) -> None:
+                 done_tolerance: float = 0.01, read_hand_on_start: bool = False) -> None:
         self.block = SkillBlock(skill, dynamics, library=library, on_switch=self._on_switch,
                                 tracker=tracker, controller_options=controller_options)
         self.skill = skill
@@ -104,6 +108,7 @@ class PlayMode(Mode):
         self.runs = 0
         self.quit_requested = False
         self.done_tolerance = float(done_tolerance)
+        self._read_on_start = bool(read_hand_on_start)
 
     # ---------------------------------------------------------------- control thread
     def enter(self, state: ControlState) -> None:
@@ -117,6 +122,12 @@ class PlayMode(Mode):
 
     def _begin(self, state: ControlState) -> None:
         self.block.reset(state)
+        if self._read_on_start and self._reads_hand:
+            try:
+                self.block.hand_q[:] = self.hand.positions()
+                self.block.strain[:] = self.hand.strain_gauges()[:3]
+            except WamError:
+                self.hand_errors += 1
         self.state = "running"
         self.done = False
         self._terminal_since = None

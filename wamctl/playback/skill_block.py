@@ -211,7 +211,8 @@ class SkillBlock:
         quat = quaternion_from_matrix(T[:3, :3], out=self.tool_quaternion)
         if float(np.dot(quat, self._qref)) < 0.0:
             np.negative(quat, out=quat)
-        if self.tracker is not None and state.tick % self.tracker_every == 0:
+        if self.tracker is not None and (state.tick % self.tracker_every == 0
+                                         or not self.objects):  # the first tick too
             for k, v in (self.tracker() or {}).items():
                 self.objects[k] = np.asarray(v, dtype=float)
         obs = self.obs
