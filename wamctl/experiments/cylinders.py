@@ -13,7 +13,8 @@ Protocol (``--demos`` default 17): demonstration ``i`` is taught in its own scen
 each: teach mode, the virtual human pushing, one MCAP file); the skill is trained after each
 demonstration on all so far (the learning curve, ``by_training_set["1"…"N"]``; ``--training
 all``: only on all N); each skill plays ``--trials`` reproductions on new cylinders (the same
-cylinders for every skill; a slip is injected in every other one). A trial succeeds when the
+cylinders for every graph and classifier; each training set its own cylinders, so a short
+learning curve meets every kind; a slip is injected in every other one). A trial succeeds when the
 cylinder ends lifted ≥ :data:`LIFTED` above its start for :data:`HOLD` s with the right grasp
 MP last chosen (ground truth from the world); its transitions are right when each switch goes
 to the successor the situation asks for (``home`` → the right grasp, grasp → ``close`` →
@@ -308,9 +309,15 @@ def run(options: ExperimentOptions, pool: Any) -> dict[str, Any]:
             for c in options.classifiers:
                 p = skill_dir / f"cyl_{k:02d}_{g}_{c}.npz"
                 skills.append((k, g, c, _train(files[:k], g, c, seed, p)))
-    trial_cfg = configurations(trials, seed + 7777)
-    tjobs = [{"skill_path": sp, "config": trial_cfg[j], "slip": j % 2 == 1,
-              "seed": seed * 1000 + 500 + j} for (_, _, _, sp) in skills for j in range(trials)]
+    # training set i (1..N demonstrations, or all) plays cylinders i*trials … (i+1)*trials-1:
+    # with few trials the learning curve still meets every kind of cylinder; every graph and
+    # classifier of a set plays the same cylinders
+    all_cfg = configurations(trials * len(counts), seed + 7777)
+    set_of = {k: i for i, k in enumerate(counts)}
+    trial_cfg = all_cfg[set_of[n] * trials:(set_of[n] + 1) * trials]
+    tjobs = [{"skill_path": sp, "config": all_cfg[set_of[k] * trials + j], "slip": j % 2 == 1,
+              "seed": seed * 1000 + 500 + set_of[k] * trials + j}
+             for (k, _, _, sp) in skills for j in range(trials)]
     res = pool.map(trial_job, tjobs, desc="trials")
 
     by_set: dict[str, dict[str, dict[str, Any]]] = {}
