@@ -69,6 +69,8 @@ AWAY = 0.12
 #: Demonstrations ``i`` with ``i % SLIP_EVERY == SLIP_EVERY - 1`` show a slip and the retry.
 SLIP_EVERY = 3
 PLAY_SECONDS = 45.0
+#: MPs of a reproduction's sequence shown in the report.
+SEQ_SHOWN = 16
 EVERY = 5
 PAPER = {"svm": 1.0}
 
@@ -339,7 +341,11 @@ def run(options: ExperimentOptions, pool: Any) -> dict[str, Any]:
             fails_lying16.setdefault(g, {})[c] = sum(not r["success"] for r in l16)
             ce["lying_16cm_failures"] = fails_lying16[g][c]
             ce["lying_16cm_trials"] = len(l16)
-            ce["trial_sequences"] = [r["sequence"] for r in rows]
+            # the first MPs of each reproduction (a skill that keeps retrying loops for the
+            # whole play time)
+            ce["trial_sequences"] = [r["sequence"][:SEQ_SHOWN] + (
+                [f"... {len(r['sequence'])} MPs"] if len(r["sequence"]) > SEQ_SHOWN else [])
+                for r in rows]
     report = {"experiment": NAME, "seed": seed, "demos": n, "trials": trials,
               "results": results, "by_training_set": by_set,
               "slips_injected": slips_inj, "slips_occurred": slips_occ,
