@@ -17,7 +17,7 @@ are dropped). Channels:
 ``cylinder_*``,        (n, w)  derived from ``object:cylinder_top`` / ``object:cylinder_bottom``
 ``tool_from_cylinder``         and ``tool_position`` when both are tracked
                                (:mod:`wamctl.playback.object_features`)
-``strain_kilocounts``  (n, 3)  ``strain`` / 1000, with ``strain``
+``strain_kilocounts``  (n, 3)  ``strain`` / 1000, with ``strain`` and the cylinder channels
 =====================  ======  ================================================================
 """
 
@@ -144,8 +144,9 @@ def load_demonstration(
     if top in channels and bottom in channels:
         channels.update(object_features.cylinder_features(channels[top], channels[bottom],
                                                           channels["tool_position"]))
-    if "strain" in channels:
-        channels["strain_kilocounts"] = object_features.strain_kilocounts(channels["strain"])
+        if "strain" in channels:
+            channels["strain_kilocounts"] = object_features.strain_kilocounts(
+                channels["strain"])
     if name is None:
         name = p.stem if index == 0 else f"{p.stem}#{index}"
     demo = Demonstration(t, channels, lab, name=name, meta={
