@@ -40,6 +40,17 @@ def _names(known: tuple[str, ...], what: str):
     return parse
 
 
+def _floats(text: str) -> tuple[float, ...]:
+    try:
+        items = tuple(float(s) for s in text.split(",") if s.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--sigmas: not a list of numbers: {text!r}") from None
+    if not items or any(not (0.0 <= v <= 0.1) for v in items):
+        raise argparse.ArgumentTypeError(
+            f"--sigmas: give metres in [0, 0.1], comma separated, not {text!r}")
+    return items
+
+
 def register(subparsers) -> None:
     from wamctl.experiments import CLASSIFIERS, EXPERIMENTS, GRAPHS, TRAINING
 
@@ -68,6 +79,12 @@ def register(subparsers) -> None:
     p.add_argument("--out", default=None, metavar="DIR",
                    help="directory for recordings and skills (default: a new temp dir)")
     p.add_argument("--plots", default=None, metavar="DIR", help="write PNG figures here")
+    p.add_argument("--repetitions", type=C.int_in(1, 1000, name="repetitions"), default=None,
+                   metavar="R", help="moving-object: repetitions per goal noise σ (default: "
+                                     "the paper's 20)")
+    p.add_argument("--sigmas", type=_floats, default=None, metavar="S[,S]",
+                   help="moving-object: goal noise std per demonstration [m] (default "
+                        "0.005,0.01,0.02)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
@@ -80,12 +97,17 @@ def run(args: argparse.Namespace) -> int:
     for what, path in (("--out", args.out), ("--plots", args.plots)):
         if path is not None:
             C.check_writable(path, what=what, directory=True)  # before the long run
+    extra: dict[str, Any] = {}
+    if args.repetitions is not None:
+        extra["repetitions"] = args.repetitions
+    if args.sigmas is not None:
+        extra["sigmas"] = args.sigmas
     opts = ExperimentOptions(
         name=args.name, demos=args.demos, trials=args.trials, seed=args.seed,
         workers=args.workers, graphs=tuple(args.graphs), classifiers=tuple(args.classifiers),
         training=args.training, out_dir=None if args.out is None else Path(args.out),
         plots=None if args.plots is None else Path(args.plots), ray=args.ray,
-        progress=not args.no_progress and sys.stderr.isatty())
+        progress=not args.no_progress and sys.stderr.isatty(), extra=extra)
     module = experiment_module(args.name)
     t0 = time.perf_counter()
     with JobPool(opts.workers, ray_address=opts.ray, progress=opts.progress) as pool:
@@ -93,5 +115,9 @@ def run(args: argparse.Namespace) -> int:
         report.setdefault("conditions", {}).update(
             {"workers": pool.workers, "pool": pool.kind,
              "wall_s": round(time.perf_counter() - t0, 1)})
+    if opts.plots is not None:
+        from wamctl.experiments.plots import write_plots
+
+        report["conditions"]["plots"] = write_plots(report, opts.plots)
     emit(args, report, markdown_table(report))
     return 0

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["cell", "markdown_table"]
+__all__ = ["cell", "goal_error_table", "markdown_table"]
 
 
 def cell(transition_success: float | None, task_success: float | None,
@@ -41,4 +41,29 @@ def markdown_table(report: dict[str, Any]) -> str:
         for clf, c in by_clf.items():
             rows.append(f"| {graph} | {clf} | {_pct(c.get('transition_success'))} | "
                         f"{_pct(c.get('task_success'))} | {_pct(c.get('paper'))} |")
+    errors = report.get("error")
+    if errors:
+        rows += ["", goal_error_table(report)]
+    return "\n".join(rows)
+
+
+def goal_error_table(report: dict[str, Any]) -> str:
+    """The moving object's goal errors: ``e`` [cm] per σ after 1, 2, 4, ..., N demonstrations
+    (one row per σ and method)."""
+    methods = (("error", "paper"), ("error_end_point_mean", "end-point mean"),
+               ("error_last_sample", "last sample (DMP)"),
+               ("error_attractor_fit", "attractor fit"), ("error_oracle", "oracle"),
+               ("error_expected_oracle", "3σ√(2/πk)"))
+    first = next(iter(report["error"].values()))
+    n = len(first)
+    ks = sorted({k for k in (1, 2, 4, 8, n) if k <= n})
+    rows = ["| σ [cm] | method | " + " | ".join(f"e after {k} [cm]" for k in ks) + " |",
+            "|---|---|" + "---|" * len(ks)]
+    for s in report["error"]:
+        for key, label in methods:
+            ys = (report.get(key) or {}).get(s)
+            if ys is None:
+                continue
+            vals = " | ".join("—" if ys[k - 1] is None else f"{100 * ys[k - 1]:.2f}" for k in ks)
+            rows.append(f"| {100 * float(s):g} | {label} | {vals} |")
     return "\n".join(rows)
