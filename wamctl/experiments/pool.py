@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import sys
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
@@ -67,6 +68,7 @@ class JobPool:
         self.progress = bool(progress)
         self._executor: ProcessPoolExecutor | None = None
         self._ray: Any = None
+        self._ray_owned = False
         if ray_address is not None:
             try:
                 import ray
@@ -74,10 +76,14 @@ class JobPool:
                 raise ConfigurationError(
                     "--ray needs Ray: pip install 'wamctl[cluster]'") from None
             if not ray.is_initialized():
+                # the workers import the jobs' modules: give them this process's path
+                env = {"env_vars": {"PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}}
                 if ray_address == "local":
-                    ray.init(num_cpus=n, include_dashboard=False, log_to_driver=False)
+                    ray.init(num_cpus=n, include_dashboard=False, log_to_driver=False,
+                             runtime_env=env)
                 else:
                     ray.init(address=ray_address, log_to_driver=False)
+                self._ray_owned = True
             self._ray = ray
 
     @property
@@ -134,9 +140,13 @@ class JobPool:
         return ray.get(refs)
 
     def close(self) -> None:
+        """Stop the worker processes; shut Ray down if this pool started it."""
         if self._executor is not None:
             self._executor.shutdown(wait=True, cancel_futures=True)
             self._executor = None
+        if self._ray is not None and self._ray_owned:
+            self._ray.shutdown()
+            self._ray_owned = False
 
     def __enter__(self) -> JobPool:
         return self
