@@ -71,6 +71,11 @@ METHODS = {"paper": "error", "end_point_mean": "error_end_point_mean",
            "last_sample": "error_last_sample", "attractor_fit": "error_attractor_fit",
            "oracle": "error_oracle"}
 EVERY = 5  # learn from one tick in 5 (100 Hz)
+#: The attractor-fit extension's settings: critically damped (order 2), the first 30 % of each
+#: segment dropped. The best of four tried (order 1/2 × discard 0/0.3) on one repetition at
+#: σ = 5 mm (e after 8 demonstrations: 1.42, 1.26, 0.19, 0.07 m); the human's minimum-jerk
+#: paths are no linear attractor, and an early-switched segment is extrapolated badly.
+ATTRACTOR_FIT = {"order": 2, "discard_start": 0.3}
 
 
 def _seed(*parts: int) -> int:
@@ -121,7 +126,7 @@ def learned_goals(demos: list[Any], names: list[str], method: str) -> dict[str, 
         if not pieces:
             continue
         if method == "attractor_fit":
-            out[mp] = fit_attractor_goals(pieces, times)
+            out[mp] = fit_attractor_goals(pieces, times, **ATTRACTOR_FIT)
         else:
             out[mp] = np.asarray(fn[method](pieces), dtype=float)
     return out
