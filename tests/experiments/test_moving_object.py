@@ -103,3 +103,60 @@ def test_one_reproduction_is_played_and_judged_from_the_world(taught, tmp_path):
     assert r["transitions"] == 5
     assert r["transitions_ok"] >= 1
     assert r["task_ok"] == (r["object_error_m"] <= M.SUCCESS_RADIUS)
+
+
+def _fake_teach(*, sigma, repetition, seed, demos, out_dir):
+    rng = np.random.default_rng(seed)
+    errs = {m: (sigma * (1 + rng.random(demos))).tolist() for m in M.METHODS}
+    return {"sigma": sigma, "repetition": repetition, "seed": seed,
+            "files": [f"{out_dir}/s{sigma}r{repetition}d{k}.mcap" for k in range(demos)],
+            "errors": errs, "figure": {"sigma": sigma} if repetition == 0 else None,
+            "object_error_m": [0.01] * demos, "object_at_b": [True] * (demos - 1) + [False],
+            "thresholds": [0.8] * demos, "timeouts": []}
+
+
+def _fake_train(files, label, graph, classifier, seed, skill_dir):
+    return f"{label}|{graph}|{classifier}|{len(files)}", {"kind": graph, "nodes": ["a"],
+                                                        "edges": []}
+
+
+def _fake_trial(*, skill_path, seed):
+    n_files = int(skill_path.split("|")[-1])
+    return {"sequence": [], "transitions_ok": min(5, n_files), "transitions": 5,
+            "sequence_ok": n_files >= 5, "task_ok": skill_path.startswith("all"),
+            "object_error_m": 0.02, "lifted": True, "carried_m": 0.5, "done": True}
+
+
+def test_the_report_has_the_issue_keys_and_aggregates_the_jobs(monkeypatch, tmp_path):
+    from wamctl.experiments import ExperimentOptions, JobPool
+
+    monkeypatch.setattr(M, "teach_job", _fake_teach)
+    monkeypatch.setattr(M, "_train", _fake_train)
+    monkeypatch.setattr(M, "trial_job", _fake_trial)
+    opts = ExperimentOptions(name=M.NAME, demos=8, trials=3, seed=5, workers=1,
+                             graphs=("global", "local"), classifiers=("svm", "lr"),
+                             training="subsets", out_dir=tmp_path, progress=False,
+                             extra={"repetitions": 3, "sigmas": (0.005, 0.01)})
+    with JobPool(1, progress=False) as pool:
+        rep = M.run(opts, pool)
+    for key in ("experiment", "seed", "demos", "trials", "results", "by_training_set", "error",
+                "error_end_point_mean", "error_attractor_fit", "error_last_sample",
+                "error_oracle", "error_expected_oracle", "demos_object_at_b", "learned_graph",
+                "goal_figure"):
+        assert key in rep, key
+    assert (rep["experiment"], rep["seed"], rep["demos"], rep["trials"]) == (M.NAME, 5, 8, 3)
+    assert list(rep["error"]) == ["0.005", "0.01"]
+    assert all(len(v) == 8 for v in rep["error"].values())
+    # the mean over the 3 repetitions of the jobs' lists
+    want = np.mean([_fake_teach(sigma=0.01, repetition=r, seed=M._seed(5, 1, 1, r), demos=8,
+                                out_dir="")["errors"]["paper"] for r in range(3)], axis=0)
+    assert rep["error"]["0.01"] == pytest.approx(want.tolist())
+    assert rep["demos_object_at_b"]["0.01"] == pytest.approx(7 / 8)
+    assert set(rep["results"]) == {"global", "local"}
+    assert set(rep["results"]["global"]) == {"svm", "lr"}
+    c = rep["results"]["global"]["svm"]
+    assert (c["transition_success"], c["task_success"], c["paper"]) == (1.0, 1.0, None)
+    assert sorted(rep["by_training_set"]) == ["first1", "first2", "first4"]
+    c1 = rep["by_training_set"]["first1"]["local"]["lr"]
+    assert (c1["transition_success"], c1["task_success"]) == (pytest.approx(0.2), 0.0)
+    assert rep["goal_figure"] == {"sigma": 0.01}
