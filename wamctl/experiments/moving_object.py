@@ -45,8 +45,8 @@ from wamctl.experiments.options import ExperimentOptions
 from wamctl.experiments.pool import JobPool
 from wamctl.experiments.report import cell
 
-__all__ = ["DEFAULT_DEMOS", "DEFAULT_TRIALS", "NAME", "REPETITIONS", "SIGMAS", "run",
-           "teach_job", "trial_job"]
+__all__ = ["DEFAULT_DEMOS", "DEFAULT_TRIALS", "NAME", "REPETITIONS", "SIGMAS", "goal_error",
+           "goal_errors", "init_hand", "learned_goals", "run", "teach_job", "trial_job"]
 
 NAME = "moving-object"
 #: The paper's 8 demonstrations per repetition.
@@ -140,6 +140,33 @@ def goal_error(goals: dict[str, np.ndarray], truth: dict[str, np.ndarray]) -> fl
     return float(np.mean(errs))
 
 
+def goal_errors(demos: list[Any], names: list[str], truth: dict[str, np.ndarray],
+                aimed: list[dict[str, np.ndarray]] | None = None) -> dict[str, list[float]]:
+    """``e`` after 1..len(demos) demonstrations for every method of :data:`METHODS`.
+
+    Parameters
+    ----------
+    demos : list of learning.Demonstration
+        In the order they were taught.
+    names : list of str
+        The MPs.
+    truth : dict
+        name -> the true goal (3,).
+    aimed : list of dict, optional
+        Per demonstration, name -> the goal the human aimed at (for the ``oracle``; without
+        it the oracle is left out).
+    """
+    errors: dict[str, list[float]] = {m: [] for m in METHODS if m != "oracle" or aimed}
+    for k in range(1, len(demos) + 1):
+        for m in errors:
+            if m == "oracle":
+                g = {n: np.mean([a[n] for a in aimed[:k]], axis=0) for n in names}
+            else:
+                g = learned_goals(demos[:k], names, m)
+            errors[m].append(goal_error(g, truth))
+    return errors
+
+
 def teach_job(*, sigma: float, repetition: int, seed: int, demos: int, out_dir: str) -> dict:
     """One repetition: ``demos`` demonstrations taught on a new rig, goals learned after each.
 
@@ -177,14 +204,7 @@ def teach_job(*, sigma: float, repetition: int, seed: int, demos: int, out_dir: 
     truth = task.true_goals()
     loaded = [load_demonstration(f, every=EVERY, name=Path(f).stem) for f in taught.files]
     aimed = [{k: np.asarray(v) for k, v in log["goals"].items()} for log in taught.human.log]
-    errors: dict[str, list[float]] = {m: [] for m in METHODS}
-    for k in range(1, len(loaded) + 1):
-        for m in METHODS:
-            if m == "oracle":
-                g = {n: np.mean([a[n] for a in aimed[:k]], axis=0) for n in names}
-            else:
-                g = learned_goals(loaded[:k], names, m)
-            errors[m].append(goal_error(g, truth))
+    errors = goal_errors(loaded, names, truth, aimed)
     figure = None
     if repetition == 0:  # the goal figure's data: paths at 20 Hz, the goals
         paths = [np.round(d.channel("tool_position")[::5], 4).tolist() for d in loaded]
