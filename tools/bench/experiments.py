@@ -27,7 +27,8 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+# last: this folder's learning.py must not shadow the learning package
+sys.path.append(str(Path(__file__).resolve().parent))
 
 from _common import conditions, target
 
