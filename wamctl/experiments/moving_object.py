@@ -33,6 +33,7 @@ teacher, not the learner. The paper does not give its σ.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import tempfile
 from pathlib import Path
@@ -92,6 +93,31 @@ def _library() -> Any:
 def _cube_goal(scene: Any) -> np.ndarray:
     bx, by = (float(v) for v in scene.options["place_b"])
     return np.array([bx, by, float(scene.options["size"]) / 2])
+
+
+@contextlib.contextmanager
+def _rig(scene_options: dict[str, Any] | None, seed: int, attempts: int = 3) -> Any:
+    """An open :class:`SimRig` on ``pick_place``; discovery is retried on a new rig.
+
+    Measured on the loaded 2-core machine: discovery once found the arm pucks 1-6 only (a
+    reply outside the discovery window), so a rig that fails discovery is rebuilt (the
+    simulation is seeded and restarts from nothing: the job's result does not change).
+    """
+    from wamctl.errors import DiscoveryError
+    from wamctl.experiments.rig import SimRig
+
+    for k in range(attempts):
+        rig = SimRig("pick_place", scene_options=scene_options, seed=seed)
+        try:
+            rig.open()  # closes what it opened when it raises
+            break
+        except DiscoveryError:
+            if k + 1 == attempts:
+                raise
+    try:
+        yield rig
+    finally:
+        rig.close()
 
 
 # --------------------------------------------------------------------------- goal learning
@@ -178,7 +204,6 @@ def teach_job(*, sigma: float, repetition: int, seed: int, demos: int, out_dir: 
         the cube within :data:`SUCCESS_RADIUS` of B when it ended), ``object_error_m``,
         ``thresholds`` (the switch thresholds drawn), ``timeouts``.
     """
-    from wamctl.experiments.rig import SimRig
     from wamctl.record import load_demonstration
     from wamctl.simulation import sim_module
 
@@ -186,7 +211,7 @@ def teach_job(*, sigma: float, repetition: int, seed: int, demos: int, out_dir: 
     library = _library()
     rec_dir = Path(out_dir) / f"sigma{sigma * 1000:g}mm" / f"rep{repetition:02d}"
     ends: list[float] = []
-    with SimRig("pick_place", seed=seed) as rig:
+    with _rig(None, seed) as rig:
         task = hm.moving_object_task(rig.scene, sigma=sigma, demonstrations=demos)
         goal = _cube_goal(rig.scene)
         world = rig.world
@@ -259,14 +284,13 @@ def trial_job(*, skill_path: str, seed: int, max_seconds: float = 60.0) -> dict:
         transitions were reproduced in order), ``transitions`` (how many were taught),
         ``task_ok``, ``object_error_m``, ``lifted``, ``carried_m``, ``done``.
     """
-    from wamctl.experiments.rig import SimRig
     from wamctl.playback.train import load_trained_skill
     from wamctl.simulation import sim_module
 
     skill, library = load_trained_skill(skill_path)
     names = list(library.names)
     hm = sim_module("human_moving")
-    with SimRig("pick_place", seed=seed, scene_options={"jitter": TRIAL_JITTER}) as rig:
+    with _rig({"jitter": TRIAL_JITTER}, seed) as rig:
         world = rig.world
         task = hm.moving_object_task(rig.scene, sigma=0.0)
         start = np.array(rig.scene.start, dtype=float)
