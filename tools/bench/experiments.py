@@ -11,7 +11,8 @@ Prints one JSON object.
   trial set with ``--workers 2``), measured side by side in this run; the 2-process pool is
   warmed up first (its spawn start-up is reported apart as ``pool_start_s``). Target ≥ 1.7
   on 2 free cores.
-* ``identical``: the two runs' trial results are equal (they must be).
+* ``identical``: the two runs' trial results are equal (they should be; ``differences`` lists
+  what was not: measured once at load 11 on 2 cores, they were not).
 
 Setup (not timed): one teach job (2 demonstrations, σ = 1 cm) and one skill (global graph,
 LR). ``--quick``: 2 trials instead of 4.
@@ -69,6 +70,9 @@ def main(argv: list[str] | None = None) -> int:
         "seconds_per_trial": target(per_trial, 60.0, unit="s"),
         "speedup_workers_2": target(t_serial / t_pool, 1.7, higher_is_better=True, unit="x"),
         "identical": a == b,
+        "differences": [{"trial": i, "key": k, "workers_1": x[k], "workers_2": y[k]}
+                        for i, (x, y) in enumerate(zip(a, b, strict=True))
+                        for k in x if x[k] != y[k]],
         "wall_workers_1_s": round(t_serial, 2),
         "wall_workers_2_s": round(t_pool, 2),
         "pool_start_s": round(t_start, 2),
