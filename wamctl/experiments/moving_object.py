@@ -242,7 +242,8 @@ def teach_job(*, sigma: float, repetition: int, seed: int, demos: int, out_dir: 
             "errors": errors, "figure": figure, "object_error_m": ends,
             "object_at_b": [e <= SUCCESS_RADIUS for e in ends],
             "thresholds": [f for _, _, f in taught.human.thresholds],
-            "timeouts": [t for log in taught.human.log for t in log["timeouts"]]}
+            "timeouts": [t for log in taught.human.log for t in log["timeouts"]],
+            "missed_replies": int(taught.summary.get("missed_replies", 0))}
 
 
 # --------------------------------------------------------------------------- reproduction
@@ -282,7 +283,8 @@ def trial_job(*, skill_path: str, seed: int, max_seconds: float = 60.0) -> dict:
     dict
         ``sequence`` (the played MPs), ``transitions_ok`` (how many of the taught
         transitions were reproduced in order), ``transitions`` (how many were taught),
-        ``task_ok``, ``object_error_m``, ``lifted``, ``carried_m``, ``done``.
+        ``task_ok``, ``object_error_m``, ``lifted``, ``carried_m``, ``done``,
+        ``missed_replies``.
     """
     from wamctl.playback.train import load_trained_skill
     from wamctl.simulation import sim_module
@@ -318,7 +320,10 @@ def trial_job(*, skill_path: str, seed: int, max_seconds: float = 60.0) -> dict:
     return {"sequence": seq, "transitions_ok": transitions_ok, "transitions": len(names) - 1,
             "sequence_ok": seq == names, "task_ok": err <= SUCCESS_RADIUS,
             "object_error_m": err, "lifted": top["z"] > zc + 0.01, "carried_m": carried,
-            "done": bool(played.status.get("done"))}
+            "done": bool(played.status.get("done")),
+            # a reply later than the lockstep clock's wall timeout (a loaded machine) changes
+            # the run: the one thing that can make --workers 1 and 2 differ
+            "missed_replies": int(played.summary.get("missed_replies", 0))}
 
 
 def _train(files: list[str], label: str, graph: str, classifier: str, seed: int,
@@ -345,7 +350,7 @@ def _summary(trials: list[dict]) -> dict[str, Any]:
         sequence_success=sum(t["sequence_ok"] for t in trials) / n,
         lifted=sum(t["lifted"] for t in trials) / n,
         object_error_m=float(np.median([t["object_error_m"] for t in trials])),
-        trials=n)
+        missed_replies=sum(t.get("missed_replies", 0) for t in trials), trials=n)
 
 
 # --------------------------------------------------------------------------- the run
@@ -384,6 +389,7 @@ def run(options: ExperimentOptions, pool: JobPool) -> dict[str, Any]:
         key(s): float(np.mean([ok for t in taught if t["sigma"] == s
                                for ok in t["object_at_b"]])) for s in sigmas}
     report["teach_timeouts"] = sum(len(t["timeouts"]) for t in taught)
+    report["teach_missed_replies"] = sum(t.get("missed_replies", 0) for t in taught)
     report["goal_figure"] = next((t["figure"] for t in taught
                                   if t["sigma"] == repro_sigma and t["figure"]), None)
 
