@@ -10,8 +10,19 @@ import numpy as np
 
 from sim_bus.physics import params as P
 from sim_bus.physics.scenes._base import Scene, add_bin, add_table
+from wamctl.errors import ConfigurationError
 
 __all__ = ["BulbScene"]
+
+#: The grasp latch (option ``grasp_latch``): the palm body the bulb is welded to, the inner
+#: finger angle all three fingers must pass [rad], the glass centre's region in the palm frame
+#: (distance from the palm axis [m], depth below the palm base [m]), and the mean inner angle
+#: below which the opening hand lets go [rad].
+GRASP_BODY = "bhand_palm"
+LATCH_CLOSE = 1.2
+LATCH_RADIUS = 0.03
+LATCH_DEPTH = (0.12, 0.20)
+LATCH_OPEN = 1.0
 
 
 class BulbScene(Scene):
@@ -45,6 +56,24 @@ class BulbScene(Scene):
     bin : bool
         Add the bin (drop target) at ``bin_pos``.
     bin_pos : (x, y) [m]
+    glass_mass : float [kg]
+        Mass of the glass (the rest of the bulb is 20 g). MuJoCo's contact stiffness scales
+        with the bodies' effective mass: with the real 20 g the BarrettHand's fingers close
+        *through* the glass (measured: no stall, the fingertips end inside the sphere); the
+        light-bulb experiment uses 0.25 kg.
+    glass_shape : {"sphere", "capsule"}
+    grasp_latch : bool
+        Model the hand's cage as a latch: once all three fingers have closed past
+        ``LATCH_CLOSE`` with the glass in the palm's grasp region, the bulb is welded to the
+        palm where it is (and its contacts are off); when the hand opens (mean inner angle
+        below ``LATCH_OPEN``) the weld goes. The bulb then touches the table and the bin but
+        not the robot. Why: with the
+        BarrettHand's box finger links MuJoCo's contacts with the round glass do not stall the
+        fingers -- they slide over the glass and close through it (measured with 20 g and
+        250 g, sphere and capsule, cage heights 0.19-0.25 m: the inner joints always reach
+        their 2.39 rad stop) -- so friction alone never turns the bulb. With the latch, the
+        wrist's turn reaches the bulb through the weld, the thread and its friction are real
+        MuJoCo constraints, and the bulb falls where the hand opens.
     """
 
     name = "bulb"
@@ -58,7 +87,8 @@ class BulbScene(Scene):
     default_options = {"socket_pos": (0.6, 0.0, 0.25), "pitch": 0.003629,
                        "release_turns": None, "release_range": (1.5, 3.5),
                        "thread_friction": 0.1, "spring_force": 3.0, "spring_stroke": 0.006,
-                       "bin": True, "bin_pos": (0.35, 0.55)}
+                       "bin": True, "bin_pos": (0.35, 0.55), "glass_mass": 0.02,
+                       "glass_shape": "sphere", "grasp_latch": False}
 
     def build(self, spec: mujoco.MjSpec) -> None:
         add_table(spec)
@@ -89,13 +119,19 @@ class BulbScene(Scene):
         cg.contype, cg.conaffinity = 0, 0
         bulb = wb.add_body(name="bulb", pos=[x, y, z])
         bulb.add_freejoint(name="bulb_free")
+        if o["glass_shape"] == "sphere":
+            glass = (mujoco.mjtGeom.mjGEOM_SPHERE, [0.03, 0, 0])
+        elif o["glass_shape"] == "capsule":
+            glass = (mujoco.mjtGeom.mjGEOM_CAPSULE, [0.03, 0.02, 0])
+        else:
+            raise ConfigurationError(f"scene 'bulb': glass_shape must be 'sphere' or "
+                                     f"'capsule', not {o['glass_shape']!r}")
         for gname, gt, size, pos, mass in (
                 ("bulb_base", mujoco.mjtGeom.mjGEOM_CYLINDER, [0.013, 0.01, 0], [0, 0, -0.01],
                  0.01),
                 ("bulb_neck", mujoco.mjtGeom.mjGEOM_CYLINDER, [0.016, 0.015, 0],
                  [0, 0, 0.015], 0.01),
-                ("bulb_glass", mujoco.mjtGeom.mjGEOM_SPHERE, [0.03, 0, 0], [0, 0, 0.058],
-                 0.02)):
+                ("bulb_glass", glass[0], glass[1], [0, 0, 0.058], float(o["glass_mass"]))):
             g = bulb.add_geom(name=gname, type=gt, size=size, pos=pos, mass=mass,
                               rgba=[0.95, 0.95, 0.8, 0.8])
             g.contype, g.conaffinity = P.OBJECT_CONTYPE, P.OBJECT_CONAFFINITY
@@ -115,6 +151,13 @@ class BulbScene(Scene):
         # (the spec default anchor is (0, 1, 0): 1 m off -- always set it)
         weld.data = np.array([0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1, 0], dtype=float)
         weld.solref = [0.005, 1.0]
+        if o["grasp_latch"]:
+            latch = spec.add_equality(type=mujoco.mjtEq.mjEQ_WELD, name1=GRASP_BODY,
+                                      name2="bulb", objtype=mujoco.mjtObj.mjOBJ_BODY)
+            latch.name = "bulb_grasp"
+            latch.data = np.array([0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1, 0], dtype=float)
+            latch.solref = [0.01, 1.0]
+            latch.active = False
         if o["bin"]:
             add_bin(spec, o["bin_pos"])
 
@@ -129,12 +172,65 @@ class BulbScene(Scene):
         # overwrites a user's World.apply_external_wrench (xfrc_applied)
         self._bulb_vz = int(m.jnt_dofadr[m.joint("bulb_free").id]) + 2
 
+        self._latch = m.equality("bulb_grasp").id if self.options["grasp_latch"] else None
+        if self._latch is not None:
+            self._palm = m.body(GRASP_BODY).id
+            self._bulb_geoms = [m.geom(n).id for n in ("bulb_base", "bulb_neck", "bulb_glass")]
+            self._glass_off = np.array([0.0, 0.0, 0.058])
+
     def reset(self, world) -> None:
         world.data.eq_active[self._eq] = 1
         self.engaged = True
         self.released_at: float | None = None
         self._z_release = 0.0
         self.needs_step_hook = True
+        self.grasped = False
+        self.grasps = 0
+        if self._latch is not None:
+            world.data.eq_active[self._latch] = 0
+            self._set_contacts(world)
+
+    # ------------------------------------------------------------------ the grasp latch
+    def _set_contacts(self, world) -> None:
+        """With the latch the bulb touches the table and the bin, never the robot (the latch is
+        the cage; fingers inside the glass would fling it when the hand opens)."""
+        m = world.model
+        for g in self._bulb_geoms:
+            m.geom_contype[g] = 0
+            m.geom_conaffinity[g] = P.OBJECT_CONTYPE
+
+    def _caged(self, world) -> bool:
+        """The fingers closed around the glass: all inner joints past LATCH_CLOSE and the
+        glass centre in the palm's grasp region (tool frame: within LATCH_RADIUS of the palm
+        axis, LATCH_DEPTH below the palm base)."""
+        d = world.data
+        a = world.finger_inner_angles()
+        if float(a.min()) < LATCH_CLOSE:
+            return False
+        R = d.xmat[self._palm].reshape(3, 3)
+        c = d.xpos[self._bulb] + d.xmat[self._bulb].reshape(3, 3) @ self._glass_off
+        r = R.T @ (c - d.xpos[self._palm])
+        lo, hi = LATCH_DEPTH
+        return bool(math.hypot(r[0], r[1]) < LATCH_RADIUS and lo < r[2] < hi)
+
+    def _latch_step(self, world) -> None:
+        d, m = world.data, world.model
+        if not self.grasped:
+            if self._caged(world):
+                # weld the bulb to the palm where it is now (relpose = bulb in palm frame)
+                Rp = d.xmat[self._palm].reshape(3, 3)
+                rel = Rp.T @ (d.xpos[self._bulb] - d.xpos[self._palm])
+                qp_inv = np.empty(4)
+                mujoco.mju_negQuat(qp_inv, d.xquat[self._palm])
+                qrel = np.empty(4)
+                mujoco.mju_mulQuat(qrel, qp_inv, d.xquat[self._bulb])
+                m.eq_data[self._latch, :11] = [0, 0, 0, *rel, *qrel, 1.0]
+                d.eq_active[self._latch] = 1
+                self.grasped = True
+                self.grasps += 1
+        elif float(world.finger_inner_angles().mean()) < LATCH_OPEN:
+            d.eq_active[self._latch] = 0
+            self.grasped = False
 
     @property
     def turns(self) -> float:
@@ -150,6 +246,8 @@ class BulbScene(Scene):
 
     def after_step(self, world) -> None:
         d = world.data
+        if self._latch is not None:
+            self._latch_step(world)
         if self.engaged:
             if d.qpos[self._turn_q] >= 2 * math.pi * self.release_turns:
                 d.eq_active[self._eq] = 0
@@ -164,4 +262,4 @@ class BulbScene(Scene):
                                                                  o["spring_stroke"])
         else:
             d.qfrc_applied[self._bulb_vz] = 0.0
-            self.needs_step_hook = False
+            self.needs_step_hook = self._latch is not None

@@ -1,0 +1,195 @@
+"""The virtual human's light-bulb script (paper experiment 2): unscrew, carry, drop in the bin.
+
+Seven MPs, taught in this order (a demonstration's activations)::
+
+    home → approach → close → unscrew → open → rotate_back → close → unscrew → … → unscrew
+         → carry → home
+
+The unscrew cycle (close → unscrew → open → rotate_back) repeats until the bulb comes loose
+(:class:`sim_bus.physics.scenes.bulb.BulbScene`: a seeded number of turns). The human pushes the
+floating arm inside the physics, as in :mod:`sim_bus.human`:
+
+* ``home``: the start pose (the first activation is at its goal already; the last one drops
+  the bulb: its hand key is ``open``, then the human waits for the fingers and goes home);
+* ``approach``: the fingers spread (hand key ``spread``), the palm down over the bulb at the
+  cage height, the wrist pre-turned by ``start_twist``;
+* ``close``: the hand key ``close``, the human holds still until the fingers stall on the
+  glass (the cage below its widest point);
+* ``unscrew``: the human's wrench turns the wrist counter-clockwise seen from above (a torque
+  about the tool axis: the twist goes from ``start_twist`` to ``start_twist - turn``) and pulls
+  up gently (at most ``lift_force`` N toward a target ``lift`` m above the cage). While the
+  bulb is screwed in, the thread holds the hand down: the step is reached when the turn is done
+  and the tool is still (the hand felt the thread). Once the bulb comes loose the hand rises to
+  the lift target with it; the human then goes on to ``carry`` instead of ``open``;
+* ``open``: the hand key ``open``, wait until open;
+* ``rotate_back``: the open hand turns back to ``start_twist`` over the bulb;
+* ``carry``: the closed hand carries the bulb over the bin, low enough that it drops inside.
+
+Every step is *reached* (no early switch): the cage, the turn and the bin need the goal.
+Goals are perturbed per demonstration by ``N(0, σ² I)`` (σ = ``goal_noise``, the cage and
+the turn by the smaller ``grasp_noise``); the twist by ``twist_noise``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from sim_bus.human import PALM_DOWN, HumanStep, HumanTask, VirtualHuman, _check_range, _rot
+from wamctl.errors import ConfigurationError
+
+__all__ = ["MP_NAMES", "BulbHuman", "BulbTask", "bulb_task"]
+
+#: The library's MPs, in teaching order.
+MP_NAMES = ("home", "approach", "close", "unscrew", "open", "rotate_back", "carry")
+_HOME, _APPROACH, _CLOSE, _UNSCREW, _OPEN, _BACK, _CARRY, _HOME_END = range(8)
+
+#: Tool (palm base) height above the socket top for the cage: the fingertips close on the
+#: glass below its widest point (measured: see ``bulb_task``).
+CAGE_HEIGHT = 0.215
+#: Wrist pre-turn of the approach and turn of one unscrew [rad] (J7 spans ±3 rad).
+START_TWIST = 1.25
+TURN = 2.5
+#: The human's upward pull while unscrewing: toward a target this high above the cage, with at
+#: most this force [m, N].
+LIFT = 0.025
+LIFT_FORCE = 10.0
+#: Carry: the tool this high above the bin bottom (the bulb hangs about 0.2 m below it).
+CARRY_HEIGHT = 0.33
+#: Seconds between the human's MP key and hand key.
+HAND_DELAY = 0.5
+
+
+@dataclass(frozen=True)
+class BulbTask(HumanTask):
+    """A :class:`HumanTask` whose last step is the first one again (``home``).
+
+    ``steps`` has 8 entries: the 7 MPs and the final ``home``; :attr:`names` lists the 7 MPs
+    (what the library must list).
+    """
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "steps", tuple(self.steps))
+        names = [s.name for s in self.steps]
+        if tuple(names[:7]) != MP_NAMES or len(names) != 8 or names[7] != "home":
+            raise ConfigurationError(f"a bulb task has the steps {MP_NAMES} + ('home',), got "
+                                     f"{names}")
+        s = np.array(self.start, dtype=float).reshape(3)
+        s.setflags(write=False)
+        object.__setattr__(self, "start", s)
+        R = _rot(self.orientation)
+        R.setflags(write=False)
+        object.__setattr__(self, "orientation", R)
+        _check_range(self.switch_range)
+        if self.demonstrations < 1:
+            raise ConfigurationError("demonstrations must be >= 1")
+
+    @property
+    def names(self) -> list[str]:
+        return list(MP_NAMES)
+
+    def true_goals(self) -> dict[str, np.ndarray]:
+        return {s.name: np.array(s.goal) for s in self.steps[:7]}
+
+
+def bulb_task(scene: Any, *, demonstrations: int = 1, start=(0.45, 0.0, 0.6),
+              goal_noise: float = 0.008, grasp_noise: float = 0.002,
+              twist_noise: float = 0.03, cage_height: float = CAGE_HEIGHT,
+              start_twist: float = START_TWIST, turn: float = TURN, lift: float = LIFT,
+              lift_force: float = LIFT_FORCE, carry_height: float = CARRY_HEIGHT,
+              speed: float = 0.15, turn_speed: float = 1.2) -> BulbTask:
+    """The bulb task on a ``bulb`` scene (its socket and bin positions).
+
+    Parameters
+    ----------
+    scene : sim_bus.physics.scenes.bulb.BulbScene
+    demonstrations : int
+    start : array_like, shape (3,)
+        Tool position of ``home`` [m].
+    goal_noise, grasp_noise, twist_noise : float
+        [m], [m], [rad].
+    cage_height, start_twist, turn, lift, lift_force, carry_height : float
+        See the module constants.
+    speed, turn_speed : float
+        Mean tool speed [m/s] and twist rate [rad/s].
+
+    Returns
+    -------
+    BulbTask
+    """
+    top = np.asarray(scene.socket_top, dtype=float)
+    cage = top + (0.0, 0.0, cage_height)
+    bx, by = (float(v) for v in scene.options["bin_pos"])
+    carry = (bx, by, carry_height)
+    down = start_twist - turn
+    home = HumanStep("home", start, twist=0.0, hand="open", wait="open", early=False,
+                     hand_delay=HAND_DELAY)
+    steps = (
+        home,
+        HumanStep("approach", cage, twist=start_twist, hand="spread", early=False,
+                  noise=grasp_noise),
+        HumanStep("close", cage, twist=start_twist, hand="close", wait="closed", early=False,
+                  noise=grasp_noise, hand_delay=HAND_DELAY),
+        HumanStep("unscrew", cage + (0.0, 0.0, lift), twist=down, early=False, noise=0.0,
+                  max_force=lift_force),
+        HumanStep("open", cage, twist=down, hand="open", wait="open", early=False,
+                  noise=grasp_noise, hand_delay=HAND_DELAY),
+        HumanStep("rotate_back", cage, twist=start_twist, early=False, noise=grasp_noise),
+        HumanStep("carry", carry, twist=0.0, early=False),
+        home,
+    )
+    return BulbTask(steps, start=start, orientation=PALM_DOWN, demonstrations=demonstrations,
+                    goal_noise=goal_noise, twist_noise=twist_noise, speed=speed,
+                    turn_speed=turn_speed,
+                    open_between=False, press_at=0.9)
+
+
+class BulbHuman(VirtualHuman):
+    """A :class:`VirtualHuman` that repeats the unscrew cycle until the bulb is loose.
+
+    Successor of each step (ground truth from the scene)::
+
+        unscrew → open while the bulb is screwed in, → carry once it is loose
+        rotate_back → close;  carry → the final home (the demonstration ends there)
+
+    Between demonstrations the scene must be reset by the caller (one demonstration per
+    scene instance is what the experiment does: a new holder position each time).
+
+    Attributes
+    ----------
+    cycles : list of int
+        Per demonstration, the number of unscrew activations.
+    """
+
+    def __init__(self, world: Any, task: BulbTask, **kw: Any) -> None:
+        if not isinstance(task, BulbTask):
+            raise ConfigurationError("BulbHuman needs a BulbTask (bulb_task(...))")
+        super().__init__(world, task, **kw)
+        self.cycles: list[int] = []
+
+    def _begin_demo(self, t: float) -> None:
+        self.cycles.append(0)
+        super()._begin_demo(t)
+
+    def _enter_step(self, k: int, t: float) -> None:
+        prev = self._k
+        if prev == _UNSCREW and k == _OPEN and not self.world.scene.engaged:
+            k = _CARRY
+        elif prev == _BACK and k == _CARRY:
+            k = _CLOSE
+        if k == _UNSCREW:
+            self.cycles[-1] += 1
+        super()._enter_step(k, t)
+
+
+def release_range_for(cycles: tuple[int, int], turn: float = TURN) -> tuple[float, float]:
+    """Release turns that give between ``cycles[0]`` and ``cycles[1]`` unscrew activations
+    (with a 10 % margin of a turn's share at both ends)."""
+    lo, hi = cycles
+    if not 1 <= lo <= hi:
+        raise ConfigurationError(f"cycles must satisfy 1 <= lo <= hi, got {cycles}")
+    per = turn / (2 * math.pi)
+    return ((lo - 1 + 0.15) * per, (hi - 0.15) * per)
