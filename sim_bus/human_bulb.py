@@ -121,7 +121,7 @@ def bulb_task(scene: Any, *, demonstrations: int = 1, start=(0.45, 0.0, 0.6),
     BulbTask
     """
     top = np.asarray(scene.socket_top, dtype=float)
-    cage = top + (0.0, 0.0, cage_height)
+    cage = top + np.array([0.0, 0.0, cage_height])
     bx, by = (float(v) for v in scene.options["bin_pos"])
     carry = (bx, by, carry_height)
     down = start_twist - turn
@@ -133,7 +133,7 @@ def bulb_task(scene: Any, *, demonstrations: int = 1, start=(0.45, 0.0, 0.6),
                   noise=grasp_noise),
         HumanStep("close", cage, twist=start_twist, hand="close", wait="closed", early=False,
                   noise=grasp_noise, hand_delay=HAND_DELAY),
-        HumanStep("unscrew", cage + (0.0, 0.0, lift), twist=down, early=False, noise=0.0,
+        HumanStep("unscrew", cage + np.array([0.0, 0.0, lift]), twist=down, early=False, noise=0.0,
                   max_force=lift_force),
         HumanStep("open", cage, twist=down, hand="open", wait="open", early=False,
                   noise=grasp_noise, hand_delay=HAND_DELAY),

@@ -34,8 +34,8 @@ class BulbScene(Scene):
     friction ``thread_friction`` on the hinge. The carrier weighs 1 kg with gravity
     compensation (inertia without weight) so that MuJoCo's soft thread constraint is stiff
     and the thread's solimp is near 1, so that MuJoCo's soft thread constraint is stiff
-    (armature would not do: the constraint softness uses the bodies' mass, not armature). The bulb itself is a free body *welded* to
-    the carrier while engaged, so the hand grips and turns a real free body. Unscrewing is
+    (armature would not do: the constraint softness uses the bodies' mass, not armature).
+    The bulb itself is a free body *welded* to the carrier while engaged, so the hand grips and turns a real free body. Unscrewing is
     positive ``turn`` (counter-clockwise seen from above). When ``turn`` reaches
     ``release_turns`` turns, the weld and the thread are switched off: the bulb is free, and
     the socket's contact spring pushes it up with ``spring_force`` decaying linearly to zero
@@ -65,7 +65,7 @@ class BulbScene(Scene):
     grasp_latch : bool
         Model the hand's cage as a latch: once all three fingers have closed past
         ``LATCH_CLOSE`` with the glass in the palm's grasp region, the bulb is welded to the
-        palm where it is (and its contacts are off); when the hand opens (mean inner angle
+        palm where it is; when the hand opens (mean inner angle
         below ``LATCH_OPEN``) the weld goes. The bulb then touches the table and the bin but
         not the robot. Why: with the
         BarrettHand's box finger links MuJoCo's contacts with the round glass do not stall the
@@ -183,6 +183,7 @@ class BulbScene(Scene):
         self.engaged = True
         self.released_at: float | None = None
         self._z_release = 0.0
+        self._spring_done = False
         self.needs_step_hook = True
         self.grasped = False
         self.grasps = 0
@@ -255,6 +256,8 @@ class BulbScene(Scene):
                 self.released_at = float(d.time)
                 self._z_release = float(d.qpos[self._bulb_z])
             return
+        if self._spring_done:
+            return
         dz = float(d.qpos[self._bulb_z]) - self._z_release
         o = self.options
         if dz < o["spring_stroke"]:
@@ -262,4 +265,5 @@ class BulbScene(Scene):
                                                                  o["spring_stroke"])
         else:
             d.qfrc_applied[self._bulb_vz] = 0.0
+            self._spring_done = True  # the socket pushes once (a falling bulb is not bounced)
             self.needs_step_hook = self._latch is not None

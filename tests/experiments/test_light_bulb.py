@@ -1,0 +1,118 @@
+"""Experiment light-bulb: the judge's rule, the human's script, the scene's cage latch, and a
+short seeded end-to-end run (slow)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from sim_bus.human_bulb import MP_NAMES, TURN, BulbTask, bulb_task, release_range_for
+from sim_bus.physics import World
+from wamctl.errors import ConfigurationError
+from wamctl.experiments.light_bulb import judge_switch
+from wamctl.mp_library import load_library
+
+STATE = {"carried": False, "engaged": True, "grasped": True, "turned": 0.4, "min_turn": 0.2,
+         "over_bulb": True, "over_bin": False}
+
+
+def _j(prev, new, **kw):
+    return judge_switch(prev, new, **{**STATE, **kw})
+
+
+def test_unscrew_ends_in_open_while_screwed_in_and_in_carry_once_loose():
+    assert _j("unscrew", "open")
+    assert not _j("unscrew", "carry")                       # carry while screwed in: wrong
+    assert not _j("unscrew", "open", turned=0.1)            # premature: not turned enough
+    assert _j("unscrew", "carry", engaged=False)
+    assert not _j("unscrew", "open", engaged=False)         # loose: open would drop it
+    assert not _j("unscrew", "carry", engaged=False, grasped=False)
+
+
+def test_the_cycle_and_the_end_need_their_states():
+    assert _j("home", "approach") and not _j("home", "approach", carried=True)
+    assert _j("approach", "close") and not _j("approach", "close", over_bulb=False)
+    assert _j("close", "unscrew") and not _j("close", "unscrew", grasped=False)
+    assert _j("open", "rotate_back", grasped=False) and not _j("open", "rotate_back")
+    assert _j("rotate_back", "close") and not _j("rotate_back", "approach")
+    assert _j("carry", "home", over_bin=True) and not _j("carry", "home")
+    assert not _j("approach", "unscrew")
+
+
+def test_release_range_gives_the_asked_unscrew_counts():
+    per = TURN / (2 * math.pi)
+    lo, hi = release_range_for((3, 4))
+    # unscrews needed = ceil(release / per): 3 at lo, 4 at hi
+    assert math.ceil(lo / per) == 3 and math.ceil(hi / per) == 4
+    with pytest.raises(ConfigurationError):
+        release_range_for((0, 2))
+
+
+def test_bulb_task_matches_the_library_and_ends_at_home():
+    w = World("bulb", seed=0, scene_options={"release_turns": 1.0, "grasp_latch": True})
+    task = bulb_task(w.scene)
+    assert isinstance(task, BulbTask)
+    lib = load_library("wamctl/libraries/light_bulb.toml")
+    assert task.names == lib.names == list(MP_NAMES)
+    assert [s.name for s in task.steps][-1] == "home"
+    assert lib["unscrew"].force is not None and lib["unscrew"].force[2] < 0  # up, palm down
+    assert lib["unscrew"].spaces == ("tool_orientation",)
+
+
+def _hold_arm_at(w, q):
+    from wamctl.models import config as C
+
+    m = w.model
+    qa = np.asarray(m.jnt_qposadr[[m.joint(n).id for n in C.ARM_JOINT_NAMES]])
+    va = np.asarray(m.jnt_dofadr[[m.joint(n).id for n in C.ARM_JOINT_NAMES]])
+    w.data.qpos[qa] = q
+    w.data.qvel[va] = 0.0
+    return qa, va
+
+
+def test_latch_cages_the_bulb_turns_it_and_lets_go_when_the_hand_opens():
+    from sim_bus.human import PALM_DOWN, tool_ik
+    from sim_bus.human_bulb import CAGE_HEIGHT
+
+    w = World("bulb", seed=0, scene_options={"release_turns": 0.3, "grasp_latch": True})
+    q = tool_ik(w, np.asarray(w.scene.socket_top) + (0, 0, CAGE_HEIGHT), PALM_DOWN)
+    for _ in range(600):  # close the fingers (motor torque), arm held kinematically
+        _hold_arm_at(w, q)
+        w.set_hand_motor_torques([0.05, 0.05, 0.05, 0.0])
+        w.step(1)
+    assert w.scene.grasped
+    q2 = q.copy()
+    for i in range(3000):  # turn the wrist 2.5 rad: counter-clockwise seen from above
+        q2[6] = q[6] - 2.5 * min(1.0, i / 2000)
+        _hold_arm_at(w, q2)
+        w.set_hand_motor_torques([0.05, 0.05, 0.05, 0.0])
+        w.step(1)
+        if not w.scene.engaged:
+            break
+    assert not w.scene.engaged, w.scene.state(w)
+    for _ in range(800):  # open: the bulb is let go and falls
+        _hold_arm_at(w, q2)
+        w.set_hand_motor_torques([-0.05, -0.05, -0.05, 0.0])
+        w.step(1)
+    assert not w.scene.grasped
+    assert w.body_pose("bulb")[2, 3] < 0.25  # fell from the socket's height
+
+
+@pytest.mark.slow
+def test_one_demonstration_teaches_a_skill_that_unscrews_and_bins_the_bulb(tmp_path):
+    from wamctl.experiments import JobPool
+    from wamctl.experiments.light_bulb import run
+    from wamctl.experiments.options import ExperimentOptions
+
+    opts = ExperimentOptions("light-bulb", demos=1, trials=1, seed=0, workers=1,
+                             graphs=("global",), classifiers=("svm",), training="all",
+                             out_dir=tmp_path, progress=False)
+    with JobPool(1, progress=False) as pool:
+        rep = run(opts, pool)
+    assert rep["demos_taught"][0]["bulb_in_bin"]
+    assert rep["demos_taught"][0]["cycles"] >= 3
+    c = rep["results"]["global"]["svm"]
+    assert c["task_success"] == 1.0
+    assert c["transition_success"] == 1.0
