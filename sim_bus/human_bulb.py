@@ -1,16 +1,19 @@
 """The virtual human's light-bulb script (paper experiment 2): unscrew, carry, drop in the bin.
 
-Seven MPs, taught in this order (a demonstration's activations)::
+Seven MPs, taught in this order (a demonstration's activations, from the initial position)::
 
-    home → approach → close → unscrew → open → rotate_back → close → unscrew → … → unscrew
-         → carry → home
+    approach → close → unscrew → open → rotate_back → close → unscrew → … → unscrew → carry
+             → home
 
 The unscrew cycle (close → unscrew → open → rotate_back) repeats until the bulb comes loose
 (:class:`sim_bus.physics.scenes.bulb.BulbScene`: a seeded number of turns). The human pushes the
 floating arm inside the physics, as in :mod:`sim_bus.human`:
 
-* ``home``: the start pose (the first activation is at its goal already; the last one drops
-  the bulb: its hand key is ``open``, then the human waits for the fingers and goes home);
+* ``home``: back to the initial position, where the demonstration began (its hand key is
+  ``open``: over the bin the bulb drops; the human waits for the fingers, then goes home). It is
+  not demonstrated first: a first ``home`` would start at its goal and stand still, and its
+  transition classifier would have nothing to learn from (measured: the reproduction stayed in
+  it);
 * ``approach``: the fingers spread (hand key ``spread``), the palm down over the bulb at the
   cage height, the wrist pre-turned by ``start_twist``;
 * ``close``: the hand key ``close``, the human holds still until the fingers stall on the
@@ -33,19 +36,18 @@ the turn by the smaller ``grasp_noise``); the twist by ``twist_noise``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from sim_bus.human import PALM_DOWN, HumanStep, HumanTask, VirtualHuman, _check_range, _rot
+from sim_bus.human import PALM_DOWN, HumanStep, HumanTask, VirtualHuman
 from wamctl.errors import ConfigurationError
 
-__all__ = ["MP_NAMES", "BulbHuman", "BulbTask", "bulb_task"]
+__all__ = ["MP_NAMES", "BulbHuman", "bulb_task", "release_range_for"]
 
 #: The library's MPs, in teaching order.
-MP_NAMES = ("home", "approach", "close", "unscrew", "open", "rotate_back", "carry")
-_HOME, _APPROACH, _CLOSE, _UNSCREW, _OPEN, _BACK, _CARRY, _HOME_END = range(8)
+MP_NAMES = ("approach", "close", "unscrew", "open", "rotate_back", "carry", "home")
+_APPROACH, _CLOSE, _UNSCREW, _OPEN, _BACK, _CARRY, _HOME = range(7)
 
 #: Tool (palm base) height above the socket top for the cage: the fingertips close on the
 #: glass below its widest point (measured: see ``bulb_task``).
@@ -63,44 +65,12 @@ CARRY_HEIGHT = 0.33
 HAND_DELAY = 0.5
 
 
-@dataclass(frozen=True)
-class BulbTask(HumanTask):
-    """A :class:`HumanTask` whose last step is the first one again (``home``).
-
-    ``steps`` has 8 entries: the 7 MPs and the final ``home``; :attr:`names` lists the 7 MPs
-    (what the library must list).
-    """
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "steps", tuple(self.steps))
-        names = [s.name for s in self.steps]
-        if tuple(names[:7]) != MP_NAMES or len(names) != 8 or names[7] != "home":
-            raise ConfigurationError(f"a bulb task has the steps {MP_NAMES} + ('home',), got "
-                                     f"{names}")
-        s = np.array(self.start, dtype=float).reshape(3)
-        s.setflags(write=False)
-        object.__setattr__(self, "start", s)
-        R = _rot(self.orientation)
-        R.setflags(write=False)
-        object.__setattr__(self, "orientation", R)
-        _check_range(self.switch_range)
-        if self.demonstrations < 1:
-            raise ConfigurationError("demonstrations must be >= 1")
-
-    @property
-    def names(self) -> list[str]:
-        return list(MP_NAMES)
-
-    def true_goals(self) -> dict[str, np.ndarray]:
-        return {s.name: np.array(s.goal) for s in self.steps[:7]}
-
-
 def bulb_task(scene: Any, *, demonstrations: int = 1, start=(0.45, 0.0, 0.6),
               goal_noise: float = 0.008, grasp_noise: float = 0.002,
               twist_noise: float = 0.03, cage_height: float = CAGE_HEIGHT,
               start_twist: float = START_TWIST, turn: float = TURN, lift: float = LIFT,
               lift_force: float = LIFT_FORCE, carry_height: float = CARRY_HEIGHT,
-              speed: float = 0.15, turn_speed: float = 1.2) -> BulbTask:
+              speed: float = 0.15, turn_speed: float = 1.2) -> HumanTask:
     """The bulb task on a ``bulb`` scene (its socket and bin positions).
 
     Parameters
@@ -118,30 +88,29 @@ def bulb_task(scene: Any, *, demonstrations: int = 1, start=(0.45, 0.0, 0.6),
 
     Returns
     -------
-    BulbTask
+    HumanTask
+        Its steps are the library's MPs in order; :class:`BulbHuman` repeats the cycle.
     """
     top = np.asarray(scene.socket_top, dtype=float)
     cage = top + np.array([0.0, 0.0, cage_height])
     bx, by = (float(v) for v in scene.options["bin_pos"])
     carry = (bx, by, carry_height)
     down = start_twist - turn
-    home = HumanStep("home", start, twist=0.0, hand="open", wait="open", early=False,
-                     hand_delay=HAND_DELAY)
     steps = (
-        home,
         HumanStep("approach", cage, twist=start_twist, hand="spread", early=False,
                   noise=grasp_noise),
         HumanStep("close", cage, twist=start_twist, hand="close", wait="closed", early=False,
                   noise=grasp_noise, hand_delay=HAND_DELAY),
-        HumanStep("unscrew", cage + np.array([0.0, 0.0, lift]), twist=down, early=False, noise=0.0,
-                  max_force=lift_force),
+        HumanStep("unscrew", cage + np.array([0.0, 0.0, lift]), twist=down, early=False,
+                  noise=0.0, max_force=lift_force),
         HumanStep("open", cage, twist=down, hand="open", wait="open", early=False,
                   noise=grasp_noise, hand_delay=HAND_DELAY),
         HumanStep("rotate_back", cage, twist=start_twist, early=False, noise=grasp_noise),
         HumanStep("carry", carry, twist=0.0, early=False),
-        home,
+        HumanStep("home", start, twist=0.0, hand="open", wait="open", early=False,
+                  hand_delay=HAND_DELAY),
     )
-    return BulbTask(steps, start=start, orientation=PALM_DOWN, demonstrations=demonstrations,
+    return HumanTask(steps, start=start, orientation=PALM_DOWN, demonstrations=demonstrations,
                     goal_noise=goal_noise, twist_noise=twist_noise, speed=speed,
                     turn_speed=turn_speed,
                     open_between=False, press_at=0.9)
@@ -153,7 +122,7 @@ class BulbHuman(VirtualHuman):
     Successor of each step (ground truth from the scene)::
 
         unscrew → open while the bulb is screwed in, → carry once it is loose
-        rotate_back → close;  carry → the final home (the demonstration ends there)
+        rotate_back → close;  carry → home (the demonstration ends there)
 
     Between demonstrations the scene must be reset by the caller (one demonstration per
     scene instance is what the experiment does: a new holder position each time).
@@ -164,9 +133,10 @@ class BulbHuman(VirtualHuman):
         Per demonstration, the number of unscrew activations.
     """
 
-    def __init__(self, world: Any, task: BulbTask, **kw: Any) -> None:
-        if not isinstance(task, BulbTask):
-            raise ConfigurationError("BulbHuman needs a BulbTask (bulb_task(...))")
+    def __init__(self, world: Any, task: HumanTask, **kw: Any) -> None:
+        if task.names != list(MP_NAMES):
+            raise ConfigurationError(f"BulbHuman needs the bulb task's steps {MP_NAMES} "
+                                     f"(bulb_task(...)), got {task.names}")
         super().__init__(world, task, **kw)
         self.cycles: list[int] = []
 

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from sim_bus.human_bulb import MP_NAMES, TURN, BulbTask, bulb_task, release_range_for
+from sim_bus.human_bulb import MP_NAMES, TURN, bulb_task, release_range_for
 from sim_bus.physics import World
 from wamctl.errors import ConfigurationError
 from wamctl.experiments.light_bulb import judge_switch
@@ -32,7 +32,7 @@ def test_unscrew_ends_in_open_while_screwed_in_and_in_carry_once_loose():
 
 
 def test_the_cycle_and_the_end_need_their_states():
-    assert _j("home", "approach") and not _j("home", "approach", carried=True)
+    assert not _j("home", "approach", carried=True)         # home is the last MP
     assert _j("approach", "close") and not _j("approach", "close", over_bulb=False)
     assert _j("close", "unscrew") and not _j("close", "unscrew", grasped=False)
     assert _j("open", "rotate_back", grasped=False) and not _j("open", "rotate_back")
@@ -53,10 +53,9 @@ def test_release_range_gives_the_asked_unscrew_counts():
 def test_bulb_task_matches_the_library_and_ends_at_home():
     w = World("bulb", seed=0, scene_options={"release_turns": 1.0, "grasp_latch": True})
     task = bulb_task(w.scene)
-    assert isinstance(task, BulbTask)
     lib = load_library("wamctl/libraries/light_bulb.toml")
     assert task.names == lib.names == list(MP_NAMES)
-    assert [s.name for s in task.steps][-1] == "home"
+    assert task.steps[-1].name == "home" and task.steps[-1].hand == "open"  # drops the bulb
     assert lib["unscrew"].force is not None and lib["unscrew"].force[2] < 0  # up, palm down
     assert lib["unscrew"].spaces == ("tool_orientation",)
 

@@ -6,7 +6,7 @@ Protocol
    new holder position (the socket moved by ``U(-HOLDER_SPREAD, HOLDER_SPREAD)`` in x and y)
    and release turns that give 3 or 4 unscrew activations (:func:`release_range_for`): the
    virtual human (:mod:`sim_bus.human_bulb`) pushes the floating arm in teach mode and marks
-   home → approach → (close → unscrew → open → rotate_back)* → close → unscrew → carry → home.
+   approach → (close → unscrew → open → rotate_back)* → close → unscrew → carry → home.
    Three unscrews at least, so the global graph folds the cycle.
 2. **Train** one skill per (training set, graph, classifier): every single demonstration,
    every pair, all three (``--training``), :func:`wamctl.playback.train.train_skill`.
@@ -23,7 +23,6 @@ at that moment:
 =============  ==========================================================================
 from           right successor, and the state it needs
 =============  ==========================================================================
-home (first)   approach
 approach       close, with the palm over the bulb (glass centre within 3 cm of the palm
                axis: the cage can close)
 close          unscrew, with the bulb caged (the scene's grasp latch holds it)
@@ -33,7 +32,7 @@ unscrew        open while the bulb is still screwed in, after this unscrew turne
 open           rotate_back, with the hand open (the cage released)
 rotate_back    close, with the palm over the bulb
 carry          home, with the bulb over the bin (its centre inside the bin's walls)
-home (last)    nothing: any later switch is wrong
+home           nothing (the last MP): any later switch is wrong
 =============  ==========================================================================
 
 A trial's transitions succeed when every switch is right and the final home is reached
@@ -128,7 +127,7 @@ def judge_switch(prev: str, new: str, *, carried: bool, engaged: bool, grasped: 
     prev, new : str
         MP names (``prev`` the one being left).
     carried : bool
-        ``carry`` has been active before (so ``home`` is the last one).
+        ``carry`` has been active before (unused by the rule: ``home`` is always the last).
     engaged, grasped : bool
         The bulb is screwed in; the cage (grasp latch) holds it.
     turned, min_turn : float
@@ -137,7 +136,7 @@ def judge_switch(prev: str, new: str, *, carried: bool, engaged: bool, grasped: 
         The palm over the bulb; the bulb over the bin.
     """
     if prev == "home":
-        return new == "approach" and not carried
+        return False
     if prev == "approach":
         return new == "close" and over_bulb
     if prev == "close":
@@ -231,9 +230,11 @@ def teach_job(index: int, seed: int, socket_pos: list[float], release_turns: flo
         res = rig.teach(task, lib, out, seed=seed, human_factory=BulbHuman, timeout=200.0,
                         metadata={"experiment": NAME, "demonstration": index})
         in_bin = bulb_in_bin(rig.world)
+        bulb = rig.world.body_pose("bulb")[:3, 3]
         return {"file": res.files[0], "cycles": res.human.cycles[0],
                 "release_turns": release_turns, "socket_pos": socket_pos,
-                "bulb_in_bin": in_bin, "timeouts": res.human.log[0]["timeouts"]}
+                "bulb_in_bin": in_bin, "bulb_final": [round(float(v), 3) for v in bulb],
+                "timeouts": res.human.log[0]["timeouts"]}
 
 
 def trial_job(skill_path: str, seed: int, socket_pos: list[float],
