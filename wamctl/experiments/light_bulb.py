@@ -253,7 +253,7 @@ def trial_job(skill_path: str, seed: int, socket_pos: list[float],
         q0 = rig.start_joints(pos, PALM_DOWN)
         judge = _Judge(rig.world, min_turn=0.5 * TURN / (2 * math.pi))
         played = rig.play(skill, lib, q_start=q0, max_seconds=PLAY_SECONDS, final_hold=1.0,
-                          on_tick=judge)
+                          on_tick=judge, init_hand=True)
         r = judge.result()
         r.update({"task_ok": bulb_in_bin(rig.world), "release_turns": release_turns,
                   "sequence": played.status["sequence"][:40],

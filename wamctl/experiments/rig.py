@@ -282,7 +282,8 @@ class SimRig:
     def play(self, skill: Any, library: Any, *, q_start: Any = None, max_seconds: float = 60.0,
              final_hold: float = 1.0, tracker: Callable[[], Any] | None = None,
              on_tick: Callable[[Any, Any], None] | None = None,
-             hand_action: str = "open", **play_options: Any) -> PlayResult:
+             hand_action: str = "open", init_hand: bool = False,
+             **play_options: Any) -> PlayResult:
         """Play ``skill`` in the control loop until it is done or ``max_seconds`` pass.
 
         Parameters
@@ -298,6 +299,9 @@ class SimRig:
             ``on_tick(state, run)`` every tick, ``run`` being the :class:`PlayResult` being
             built (``run.mode`` the play mode, ``run.notes`` a dict for the caller,
             ``run.quit()`` ends the run): judges, fault injection.
+        init_hand : bool
+            First initialise the hand (HI, as teach does): a new rig's hand reports no valid
+            positions before it, and a skill that observes ``hand`` needs them.
         play_options
             Passed to :class:`wamctl.playback.mode.PlayMode`.
         """
@@ -313,6 +317,10 @@ class SimRig:
         if q_start is not None:
             switch.mode = JointMoveMode(self.dynamics, switch, play, np.asarray(q_start),
                                         hand=self.hand, hand_action=hand_action)
+        if init_hand and self.hand is not None:
+            from wamctl.session.hand_init import HandInitMode
+
+            switch.mode = HandInitMode(self.dynamics, self.hand, switch, switch.mode)
         run = PlayResult(mode=play, session=None)
         tick = None if on_tick is None else (lambda st: on_tick(st, run))
         run.session = Session(self.wam, switch, LockstepClock(), on_tick=tick,
