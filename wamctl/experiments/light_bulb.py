@@ -73,7 +73,7 @@ HOLDER_SPREAD = 0.01
 DEMO_CYCLES = (3, 4)
 TRIAL_CYCLES = (2, 4)
 #: Scene options of every run (the cage latch).
-SCENE = {"grasp_latch": True}
+SCENE = {"grasp_latch": True, "glass_mass": 0.25}
 #: Learn from one tick in EVERY; simulated seconds a reproduction may take.
 EVERY = 5
 PLAY_SECONDS = 75.0

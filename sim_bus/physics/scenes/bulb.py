@@ -152,11 +152,17 @@ class BulbScene(Scene):
         weld.data = np.array([0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1, 0], dtype=float)
         weld.solref = [0.005, 1.0]
         if o["grasp_latch"]:
+            # near-hard: MuJoCo's weld softness scales with the light bulb's tiny inertia, and
+            # with the palm latched to it the arm tilted the bulb in its socket (the palm
+            # 2.5 cm off the socket axis during a playback turn, measured)
+            weld.solimp = [0.999, 0.9999, 0.001, 0.5, 2.0]
+        if o["grasp_latch"]:
             latch = spec.add_equality(type=mujoco.mjtEq.mjEQ_WELD, name1=GRASP_BODY,
                                       name2="bulb", objtype=mujoco.mjtObj.mjOBJ_BODY)
             latch.name = "bulb_grasp"
             latch.data = np.array([0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1, 0], dtype=float)
-            latch.solref = [0.01, 1.0]
+            latch.solref = [0.005, 1.0]
+            latch.solimp = [0.999, 0.9999, 0.001, 0.5, 2.0]
             latch.active = False
         if o["bin"]:
             add_bin(spec, o["bin_pos"])
