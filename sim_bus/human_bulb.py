@@ -61,8 +61,12 @@ LIFT = 0.025
 LIFT_FORCE = 10.0
 #: Carry: the tool this high above the bin bottom (the bulb hangs about 0.2 m below it).
 CARRY_HEIGHT = 0.33
-#: Seconds between the human's MP key and hand key.
-HAND_DELAY = 0.5
+#: Seconds between the human's MP key and hand key. Long on purpose: the samples between the
+#: two keys (the arm at the previous MP's goal, the hand not yet moving) are what teaches the
+#: previous MP's classifier "at the goal: switch" -- with 0.5 s the classifiers learned to
+#: switch only once the fingers moved (the effect of the next MP), and the reproduction stayed
+#: in unscrew at its goal (measured, SVM and LR).
+HAND_DELAY = 1.2
 
 
 def bulb_task(scene: Any, *, demonstrations: int = 1, start=(0.45, 0.0, 0.6),

@@ -76,7 +76,7 @@ def test_latch_cages_the_bulb_turns_it_and_lets_go_when_the_hand_opens():
     from sim_bus.human_bulb import CAGE_HEIGHT
 
     w = World("bulb", seed=0, scene_options={"release_turns": 0.3, "grasp_latch": True})
-    q = tool_ik(w, np.asarray(w.scene.socket_top) + (0, 0, CAGE_HEIGHT), PALM_DOWN)
+    q = tool_ik(w, np.asarray(w.scene.socket_top) + np.array([0, 0, CAGE_HEIGHT]), PALM_DOWN)
     for _ in range(600):  # close the fingers (motor torque), arm held kinematically
         _hold_arm_at(w, q)
         w.set_hand_motor_torques([0.05, 0.05, 0.05, 0.0])

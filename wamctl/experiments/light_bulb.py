@@ -166,6 +166,8 @@ class _Judge:
         self.turns0 = 0.0
         self.final_since: float | None = None
         self.failures = 0
+        self.since = 0.0
+        self.stuck = False
 
     def __call__(self, state: Any, run: Any) -> None:
         mp = run.mode.block.active_mp
@@ -192,24 +194,30 @@ class _Judge:
             if mp == "unscrew":
                 self.turns0 = turns
             self.active = mp
+            self.since = t
             if mp == "home" and self.carried:
                 self.final_since = t
         # over: the final home held FINAL_HOLD s, or a failure after the carry (the bulb's
-        # fate is sealed), or three failures
+        # fate is sealed), or three failures, or one MP active for STUCK_SECONDS (late)
         if (self.final_since is not None and t - self.final_since >= FINAL_HOLD) or \
-                (self.failures and self.carried) or self.failures >= 3:
+                (self.failures and self.carried) or self.failures >= 3 or \
+                (self.final_since is None and t - self.since >= STUCK_SECONDS):
+            self.stuck = self.final_since is None and t - self.since >= STUCK_SECONDS
             run.quit()
 
     def result(self) -> dict[str, Any]:
         reached = self.final_since is not None
         n_ok = sum(s["ok"] for s in self.switches)
         return {"switches": self.switches, "switches_ok": n_ok, "switches_n": len(self.switches),
-                "reached_end": reached,
+                "reached_end": reached, "stuck_in": self.active if self.stuck else None,
                 "transitions_ok": reached and n_ok == len(self.switches)}
 
 
-#: Seconds the final home must stay active (the hand opened, the bulb fell) to end a trial.
+#: Seconds the final home must stay active (the hand opened, the bulb fell) to end a trial;
+#: seconds one MP may stay active before the trial counts as stuck (late) and ends (the
+#: longest MP of a demonstration, the carry, takes about 4 s).
 FINAL_HOLD = 2.5
+STUCK_SECONDS = 20.0
 
 
 # ---------------------------------------------------------------------------------- jobs

@@ -224,14 +224,24 @@ class BulbScene(Scene):
         d, m = world.data, world.model
         if not self.grasped:
             if self._caged(world):
-                # weld the bulb to the palm where it is now (relpose = bulb in palm frame)
+                # weld the bulb to the palm as a cage holds it: on the palm's axis at the
+                # depth it is now, upright, keeping the palm's yaw about the bulb (the weld
+                # then pulls the floating palm upright over the bulb: with the pose as it
+                # was, a palm tilted 0.1 rad while the hand closed stayed tilted and the
+                # unscrew could not reach its learned orientation, measured)
                 Rp = d.xmat[self._palm].reshape(3, 3)
-                rel = Rp.T @ (d.xpos[self._bulb] - d.xpos[self._palm])
-                qp_inv = np.empty(4)
-                mujoco.mju_negQuat(qp_inv, d.xquat[self._palm])
+                depth = float(d.xpos[self._palm][2] - d.xpos[self._bulb][2])
+                yaw = math.atan2(Rp[1, 0], Rp[0, 0])
+                c, s_ = math.cos(yaw), math.sin(yaw)
+                # the palm upright (z down) with this yaw, and the bulb upright
+                Rp_up = np.array([[c, s_, 0.0], [s_, -c, 0.0], [0.0, 0.0, -1.0]])
+                Rb = d.xmat[self._bulb].reshape(3, 3)
+                byaw = math.atan2(Rb[1, 0], Rb[0, 0])
+                cb, sb = math.cos(byaw), math.sin(byaw)
+                Rb_up = np.array([[cb, -sb, 0.0], [sb, cb, 0.0], [0.0, 0.0, 1.0]])
                 qrel = np.empty(4)
-                mujoco.mju_mulQuat(qrel, qp_inv, d.xquat[self._bulb])
-                m.eq_data[self._latch, :11] = [0, 0, 0, *rel, *qrel, 1.0]
+                mujoco.mju_mat2Quat(qrel, (Rp_up.T @ Rb_up).ravel())
+                m.eq_data[self._latch, :11] = [0, 0, 0, 0.0, 0.0, depth, *qrel, 1.0]
                 d.eq_active[self._latch] = 1
                 self.grasped = True
                 self.grasps += 1
