@@ -74,6 +74,11 @@ DEMO_CYCLES = (3, 4)
 TRIAL_CYCLES = (2, 4)
 #: Scene options of every run (the cage latch).
 SCENE = {"grasp_latch": True, "glass_mass": 0.25}
+#: Scale the classifiers' inputs: unscaled, the 2 cm rise of a loose bulb in the raw
+#: ``tool_position`` feature (metres) is invisible to SVM and LR beside the goal-distance
+#: features in [0, 1] -- both chose ``open`` at the loose unscrew's end of a demonstration;
+#: scaled, both choose ``carry`` there and ``open`` at the screwed-in ends (measured offline).
+STANDARDIZE = True
 #: Learn from one tick in EVERY; simulated seconds a reproduction may take.
 EVERY = 5
 PLAY_SECONDS = 75.0
@@ -287,7 +292,8 @@ def _train(files: list[str], sets: list[tuple[int, ...]], graphs, classifiers, s
                 key = (ts, g, c)
                 try:
                     skill, rep = train_skill([demos[i] for i in ts], lib, graph=g,
-                                             classifier=c, seed=seed, loo=False)
+                                             classifier=c, seed=seed, loo=False,
+                                             standardize=STANDARDIZE)
                     p = skill_dir / f"bulb_{'-'.join(map(str, ts))}_{g}_{c}.npz"
                     save_trained_skill(skill, p, lib, rep, overwrite=True)
                     out[key] = str(p)

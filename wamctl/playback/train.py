@@ -93,7 +93,8 @@ def _check_channels(demos: list[Any], library: MPLibraryFile) -> None:
 
 def train_skill(demos: Sequence[Any], library: MPLibraryFile, *, graph: str = "global",
                 classifier: str = "svm", seed: int = 0, loo: bool = True,
-                classifier_params: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
+                classifier_params: dict[str, Any] | None = None,
+                standardize: bool = False) -> tuple[Any, dict[str, Any]]:
     """Fit a skill on demonstrations and describe it.
 
     Parameters
@@ -106,6 +107,10 @@ def train_skill(demos: Sequence[Any], library: MPLibraryFile, *, graph: str = "g
     seed : int
     loo : bool
         Compute the leave-one-demonstration-out accuracy (one more fit per demonstration).
+    standardize : bool
+        Scale each classifier's inputs (``learning.Skill(standardize=True)``): raw feature
+        channels in metres (e.g. ``tool_position``) are otherwise invisible to an RBF kernel
+        beside goal-distance features in [0, 1].
 
     Returns
     -------
@@ -131,7 +136,8 @@ def train_skill(demos: Sequence[Any], library: MPLibraryFile, *, graph: str = "g
 
     def fit(ds: list[Any]) -> Any:
         return Skill(graph=graph, classifier=classifier, classifier_params=classifier_params,
-                     sigma_floor=dict(SIGMA_FLOOR), random_state=seed).fit(ds, lib)
+                     sigma_floor=dict(SIGMA_FLOOR), standardize=standardize,
+                     random_state=seed).fit(ds, lib)
 
     skill = fit(demos)
     report: dict[str, Any] = {
