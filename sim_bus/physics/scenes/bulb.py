@@ -83,7 +83,9 @@ class BulbScene(Scene):
               "release; the socket post (collides with the robot only) and a bin.")
     does_not_model = ("thread contact geometry, jamming, cross-threading, screwing the bulb "
                       "back in after release, electrical contact, glass breaking; the bulb's "
-                      "base does not collide with the socket.")
+                      "base does not collide with the socket; with grasp_latch the fingers' "
+                      "contact with the glass (the cage is a weld; the bulb then touches only "
+                      "the table and the bin).")
     default_options = {"socket_pos": (0.6, 0.0, 0.25), "pitch": 0.003629,
                        "release_turns": None, "release_range": (1.5, 3.5),
                        "thread_friction": 0.1, "spring_force": 3.0, "spring_stroke": 0.006,
