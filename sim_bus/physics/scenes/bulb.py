@@ -35,7 +35,8 @@ class BulbScene(Scene):
     compensation (inertia without weight) so that MuJoCo's soft thread constraint is stiff
     and the thread's solimp is near 1, so that MuJoCo's soft thread constraint is stiff
     (armature would not do: the constraint softness uses the bodies' mass, not armature).
-    The bulb itself is a free body *welded* to the carrier while engaged, so the hand grips and turns a real free body. Unscrewing is
+    The bulb itself is a free body *welded* to the carrier while engaged, so the hand grips
+    and turns a real free body (with ``grasp_latch``: through the latch weld). Unscrewing is
     positive ``turn`` (counter-clockwise seen from above). When ``turn`` reaches
     ``release_turns`` turns, the weld and the thread are switched off: the bulb is free, and
     the socket's contact spring pushes it up with ``spring_force`` decaying linearly to zero
