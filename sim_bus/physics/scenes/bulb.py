@@ -17,12 +17,13 @@ __all__ = ["BulbScene"]
 #: The grasp latch (option ``grasp_latch``): the palm body the bulb is welded to, the inner
 #: finger angle all three fingers must pass [rad], the glass centre's region in the palm frame
 #: (distance from the palm axis [m], depth below the palm base [m]), and the mean inner angle
-#: below which the opening hand lets go [rad].
+#: by which the opening hand lets go, below its most closed since the latch [rad] (at once:
+#: waiting for a wide-open hand, the arm already moving home flung the bulb past the bin).
 GRASP_BODY = "bhand_palm"
 LATCH_CLOSE = 1.2
 LATCH_RADIUS = 0.03
 LATCH_DEPTH = (0.12, 0.20)
-LATCH_OPEN = 1.0
+LATCH_OPEN = 0.15
 
 
 class BulbScene(Scene):
@@ -66,8 +67,9 @@ class BulbScene(Scene):
     grasp_latch : bool
         Model the hand's cage as a latch: once all three fingers have closed past
         ``LATCH_CLOSE`` with the glass in the palm's grasp region, the bulb is welded to the
-        palm where it is; when the hand opens (mean inner angle
-        below ``LATCH_OPEN``) the weld goes. The bulb then touches the table and the bin but
+        palm; as soon as the hand opens (mean inner angle ``LATCH_OPEN`` below its most
+        closed) the weld goes, and the hand must open below ``LATCH_CLOSE - 0.2`` before it
+        cages again. The bulb then touches the table and the bin but
         not the robot. Why: with the
         BarrettHand's box finger links MuJoCo's contacts with the round glass do not stall the
         fingers -- they slide over the glass and close through it (measured with 20 g and
@@ -196,6 +198,8 @@ class BulbScene(Scene):
         self.needs_step_hook = True
         self.grasped = False
         self.grasps = 0
+        self._armed = True
+        self._peak = 0.0
         if self._latch is not None:
             world.data.eq_active[self._latch] = 0
             self._set_contacts(world)
@@ -225,8 +229,11 @@ class BulbScene(Scene):
 
     def _latch_step(self, world) -> None:
         d, m = world.data, world.model
+        a = world.finger_inner_angles()
         if not self.grasped:
-            if self._caged(world):
+            if float(a.min()) < LATCH_CLOSE - 0.2:
+                self._armed = True  # opened since the last latch: may cage again
+            if self._armed and self._caged(world):
                 # weld the bulb to the palm as a cage holds it: on the palm's axis at the
                 # depth it is now, upright, keeping the palm's yaw about the bulb (the weld
                 # then pulls the floating palm upright over the bulb: with the pose as it
@@ -246,11 +253,15 @@ class BulbScene(Scene):
                 mujoco.mju_mat2Quat(qrel, (Rp_up.T @ Rb_up).ravel())
                 m.eq_data[self._latch, :11] = [0, 0, 0, 0.0, 0.0, depth, *qrel, 1.0]
                 d.eq_active[self._latch] = 1
+                self._armed = False
+                self._peak = float(a.mean())
                 self.grasped = True
                 self.grasps += 1
-        elif float(world.finger_inner_angles().mean()) < LATCH_OPEN:
-            d.eq_active[self._latch] = 0
-            self.grasped = False
+        else:
+            self._peak = max(self._peak, float(a.mean()))
+            if float(a.mean()) < self._peak - LATCH_OPEN:
+                d.eq_active[self._latch] = 0
+                self.grasped = False
 
     @property
     def turns(self) -> float:
