@@ -249,32 +249,6 @@ def teach_job(*, sigma: float, repetition: int, seed: int, demos: int, out_dir: 
 # --------------------------------------------------------------------------- reproduction
 
 
-def init_hand(rig: Any) -> dict[str, Any]:
-    """Initialise the hand (HI) of a fresh rig, the arm held; the loop summary.
-
-    :meth:`SimRig.play` does not (teaching does, in its first mode): without HI the fingers'
-    positions are not known and the skill's hand features are wrong from the first tick.
-    """
-    from wamctl.control import LockstepClock
-    from wamctl.session.hand_init import HandInitMode
-    from wamctl.session.modes import HoldMode, ModeSwitch
-    from wamctl.session.runner import Session
-
-    rig.activate_again()
-    switch = ModeSwitch(HoldMode(rig.dynamics))
-    init = HandInitMode(rig.dynamics, rig.hand, switch, HoldMode(rig.dynamics))
-    switch.mode = init
-    holder: dict[str, Any] = {}
-
-    def tick(st: Any) -> None:
-        if init.done:
-            holder["session"].quit()
-
-    holder["session"] = Session(rig.wam, switch, LockstepClock(), on_tick=tick,
-                                activate_timeout=10.0)
-    return holder["session"].run()
-
-
 def trial_job(*, skill_path: str, seed: int, max_seconds: float = 60.0) -> dict:
     """Play the skill in a new scene (the cube at A, jittered) and judge from ground truth.
 
@@ -304,9 +278,9 @@ def trial_job(*, skill_path: str, seed: int, max_seconds: float = 60.0) -> dict:
             if z > top["z"]:
                 top["z"] = z
 
-        init_hand(rig)
         q0 = rig.start_joints(task.start, task.orientation)
-        played = rig.play(skill, library, q_start=q0, max_seconds=max_seconds, on_tick=on_tick)
+        played = rig.play(skill, library, q_start=q0, max_seconds=max_seconds, on_tick=on_tick,
+                          init_hand=True)
         cube = world.body_pose("object")[:3, 3]
         err = float(np.linalg.norm(cube - _cube_goal(rig.scene)))
         carried = float(np.linalg.norm(cube[:2] - start[:2]))

@@ -323,7 +323,7 @@ class SimRig:
         if q_start is not None:
             switch.mode = JointMoveMode(self.dynamics, switch, play, np.asarray(q_start),
                                         hand=self.hand, hand_action=hand_action)
-        if init_hand:
+        if init_hand and self.hand is not None:
             from wamctl.session.hand_init import HandInitMode
 
             switch.mode = HandInitMode(self.dynamics, self.hand, switch, switch.mode)
