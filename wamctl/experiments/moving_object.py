@@ -47,7 +47,7 @@ from wamctl.experiments.pool import JobPool
 from wamctl.experiments.report import cell
 
 __all__ = ["DEFAULT_DEMOS", "DEFAULT_TRIALS", "NAME", "REPETITIONS", "SIGMAS", "goal_error",
-           "goal_errors", "init_hand", "learned_goals", "run", "teach_job", "trial_job"]
+           "goal_errors", "learned_goals", "run", "teach_job", "trial_job"]
 
 NAME = "moving-object"
 #: The paper's 8 demonstrations per repetition.
