@@ -73,7 +73,10 @@ def test_goal_distance_feature_estimator():
     with pytest.raises(NotFittedError):
         f.transform(segs[0])
     assert f.fit(segs, goal) is f
-    np.testing.assert_allclose(f.transform(segs[0]), goal_distance(segs[0], goal, f.sigma_))
+    # eq. (13) written out here, not by calling goal_distance (which transform uses)
+    by_hand = 1.0 - np.exp(-0.5 * np.sum((segs[0] - goal) ** 2 / f.sigma_, axis=1))
+    np.testing.assert_allclose(f.transform(segs[0]), by_hand, rtol=1e-12)
+    np.testing.assert_allclose(f.sigma_, learn_sigma(segs, goal))
 
 
 def test_channel_feature_selects_columns():

@@ -125,13 +125,14 @@ def test_goal_minimises_cost_against_brute_force():
         g = goal_from_predictions(a, u)
 
         def J(s, a=a, u=u):
+            # eq. (7) on a column of candidates s, shape (k, 1) against (m,)
+            s = np.atleast_1d(s)[:, None]
             d = np.abs(s - u)
-            d[(a > 0) & (s >= u)] = 0
-            d[(a < 0) & (s <= u)] = 0
-            return np.sum(d**2)
+            d[((a > 0) & (s >= u)) | ((a < 0) & (s <= u))] = 0
+            return np.sum(d**2, axis=1)
 
         grid = np.linspace(u.min() - 1, u.max() + 1, 4001)
-        assert J(g) <= min(J(s) for s in grid) + 1e-9
+        assert J(g)[0] <= J(grid).min() + 1e-9
 
 
 def test_slope_tol_treats_small_slopes_as_zero():
@@ -174,12 +175,27 @@ def test_early_switched_segments_from_both_sides_beat_end_point_mean():
 
 
 def test_learn_goals_learns_each_dimension_independently():
-    goal = np.array([1.0, -2.0])
-    rng = np.random.default_rng(2)
-    segs = attractor_segments(goal, 4, rng, spread=1.0, fractions=(0.9, 0.95))
-    g2 = learn_goals(segs)
-    for d in range(2):
-        assert g2[d] == pytest.approx(learn_goal([s[:, d] for s in segs]))
+    """Expected goals by hand, not by calling learn_goal: with arc-length time
+    (time_exponent=1) a monotone segment is exactly linear in t, so its prediction u is its
+    last sample; when every segment of a dimension heads the same way the zero-cost region is
+    unbounded and its finite border (the farthest prediction) is the goal; a dimension whose
+    segments are constant has a = 0 and its goal is the mean of their values (eq. 9)."""
+    n = 30
+    rise_a, rise_b = np.linspace(0.0, 0.8, n), np.linspace(0.1, 0.9, n)  # heading up
+    fall_a, fall_b = np.linspace(0.0, -1.5, n), np.linspace(-0.2, -1.7, n)  # heading down
+    segs = [
+        np.column_stack([rise_a, fall_a, np.full(n, 3.0)]),
+        np.column_stack([rise_b, fall_b, np.full(n, 4.0)]),
+    ]
+    g = learn_goals(segs, time_exponent=1.0)
+    assert g == pytest.approx([0.9, -1.7, 3.5], abs=1e-9)
+    # the dimensions do not mix: permuting the columns permutes the goals
+    g_perm = learn_goals([s[:, [2, 0, 1]] for s in segs], time_exponent=1.0)
+    assert g_perm == pytest.approx([3.5, 0.9, -1.7], abs=1e-9)
+    # power, slope_tol and time_exponent reach every dimension: a slope tolerance above the
+    # slopes turns every segment into a "constant" one, whose goal is the mean of the u_j
+    g_tol = learn_goals(segs, time_exponent=1.0, slope_tol=1e3)
+    assert g_tol == pytest.approx([0.85, -1.6, 3.5], abs=1e-9)
 
 
 def test_noise_sweep_error_is_consistent_with_sigma():
@@ -259,5 +275,7 @@ def test_attractor_fit_multidim_with_noise_beats_last_sample():
 
 
 def test_attractor_fit_falls_back_to_paper_method_for_constant_segments():
-    segs = [np.full(30, 2.0), np.full(30, 2.0)]
-    assert fit_attractor_goal(segs) == pytest.approx(learn_goal(segs))
+    # constant segments do not identify g; the paper's method gives the mean of their values
+    # (a_j = 0 for each, eq. 9) — a value worked out by hand, not by calling learn_goal
+    assert fit_attractor_goal([np.full(30, 2.0), np.full(30, 2.0)]) == pytest.approx(2.0)
+    assert fit_attractor_goal([np.full(30, 1.0), np.full(30, 4.0)]) == pytest.approx(2.5)

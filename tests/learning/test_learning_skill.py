@@ -34,8 +34,14 @@ def test_local_graph_cannot_tell_the_branches_apart(branching_demos, library):
     # history the local runner keeps switching between them
     skill = Skill(graph="local").fit(branching_demos, library)
     assert skill.graph_.n_nodes == 4
-    out = skill.runner().run(skill.observations(branching_demos[0]))
-    assert switches(out) != branching_demos[0].label_sequence()
+    demo = branching_demos[0]
+    out = switches(skill.runner().run(skill.observations(demo)))
+    # it gets the shared prefix and the first branch right, then oscillates between 2 and 3
+    # (each follows the other in some demonstration, so a local node cannot know it is done)
+    assert out[:4] == demo.label_sequence()
+    assert len(out) > 2 * len(demo.label_sequence())
+    assert set(out[2:]) == {2, 3}
+    assert all(a != b for a, b in itertools.pairwise(out[2:]))
 
 
 def test_full_graph_shares_one_classifier_over_all_mps(branching_demos, library):
@@ -124,7 +130,13 @@ def test_runner_accepts_mapping_observation_and_checks_shape(branching_demos, li
     skill = Skill().fit(branching_demos, library)
     r = SkillRunner(skill)
     assert r.active_mp == 0
-    assert r.step({"position": [5.0, 5.0, 5.0]}) in (0, 1)
+    # a mapping observation is the same observation as its array: same decisions all along
+    demo = branching_demos[0]
+    obs = skill.observations(demo)
+    by_array = skill.runner().run(obs)
+    by_mapping = [r.step({"position": list(o)}) for o in obs]
+    assert by_mapping == list(by_array)
+    assert switches(by_mapping) == demo.label_sequence()
     with pytest.raises(LearningValueError, match="shape"):
         r.step(np.zeros(4))
     with pytest.raises(DemonstrationError, match="lacks channel"):
