@@ -130,6 +130,9 @@ with open("mutants/report.json", "w") as f:
 """
 
 
+_BUCKET = {"killed": "killed", "survived": "survived", "timeout": "timeout", "no tests": "no_tests"}
+
+
 def _existing(paths: list[str]) -> list[str]:
     return [p for p in paths if (ROOT / p).exists()]
 
@@ -153,15 +156,15 @@ def run_module(name: str, children: int, keep: bool, survivors: Path | None) -> 
     if proc.returncode != 0 or not report_path.exists():
         if not keep:
             shutil.rmtree(mutants, ignore_errors=True)
-        return {"error": f"mutmut exit {proc.returncode}", "tail": proc.stdout[-1500:] + proc.stderr[-1500:], "seconds": seconds}
+        tail = proc.stdout[-1500:] + proc.stderr[-1500:]
+        return {"error": f"mutmut exit {proc.returncode}", "tail": tail, "seconds": seconds}
     report = json.loads(report_path.read_text())
     if not keep:
         shutil.rmtree(mutants, ignore_errors=True)
     counts = {"killed": 0, "survived": 0, "timeout": 0, "no_tests": 0, "other": 0}
     for entry in report.values():
         status = entry["status"]
-        key = {"killed": "killed", "survived": "survived", "timeout": "timeout", "no tests": "no_tests"}.get(status, "other")
-        counts[key] += 1
+        counts[_BUCKET.get(status, "other")] += 1
     total = sum(counts.values())
     score = (counts["killed"] + counts["timeout"]) / total if total else 0.0
     if survivors is not None:
@@ -188,7 +191,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--survivors", type=Path, help="append surviving mutants' diffs here")
     args = parser.parse_args(argv)
     if args.list:
-        print(json.dumps({k: {"files": g, "tests": _existing(t)} for k, (g, t) in MODULES.items()}, indent=2))
+        table = {k: {"files": g, "tests": _existing(t)} for k, (g, t) in MODULES.items()}
+        print(json.dumps(table, indent=2))
         return 0
     names = [n for n in args.only.split(",") if n] or list(MODULES)
     unknown = [n for n in names if n not in MODULES]
@@ -211,7 +215,11 @@ def main(argv: list[str] | None = None) -> int:
         "score": "(killed + timeout) / total; 'no tests' counts as not killed",
     }
     print(json.dumps(results, indent=2))
-    ok = all(isinstance(r, dict) and r.get("score", {}).get("ok") for k, r in results.items() if k != "conditions")
+    ok = all(
+        isinstance(r, dict) and r.get("score", {}).get("ok")
+        for k, r in results.items()
+        if k != "conditions"
+    )
     return 0 if ok else 1
 
 

@@ -11,7 +11,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from wamctl.puck import codec
 from wamctl.puck.ids import ARM_IDS
 
 pytestmark = pytest.mark.timeout(120)
