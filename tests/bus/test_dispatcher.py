@@ -79,7 +79,10 @@ def test_missing_reply_times_out_with_the_puck_named(pair):
             d.request(codec.make_get_positions(), ARM, timeout=0.05)
         assert time.monotonic() - t0 < 0.5
         assert info.value.missing == [(5, 3)]
-        assert len(info.value.received) == 7
+        # received maps every expected key; only the six that answered hold a frame
+        got = {k for k, frames in info.value.received.items() if frames}
+        assert got == {k for k in ARM if k != (5, 3)}
+        assert info.value.received[(5, 3)] == []
         partial = d.request(codec.make_get_positions(), ARM, timeout=0.05, partial=True)
         assert sorted(partial) == [k for k in ARM if k != (5, 3)]
 

@@ -128,6 +128,14 @@ def test_single_set_t_and_set_p_in_pid_holds(peer):
     assert h.get(7, "T") == 1600  # MT
     h.set(7, "MODE", 3)  # PID holds where it is
     assert h.get(7, "MODE") == 3
+    # ... and it holds: the motor stops where it was and stays (the torque it had in TORQUE
+    # mode would keep turning it; tests/emu/test_ground_truth_hold.py checks the physics)
+    track = [h.positions(nodes=[7])[7] for _ in range(200)]  # 0.4 s of simulated time
+    # it stops within 0.02 rad of J7 of where it was (195 counts at 9733 counts/rad, spec
+    # §7.2 j2pp), the same bound as the loaded-arm hold, and then rests: over the last 0.2 s
+    # only a few counts of rounding and residual settling. Unheld it runs off by 10⁴ counts.
+    assert max(abs(c - track[0]) for c in track) < 195
+    assert max(track[100:]) - min(track[100:]) <= 5
 
 
 def test_hand_positions_have_secondary_encoders(peer):
@@ -141,18 +149,23 @@ def test_hand_positions_have_secondary_encoders(peer):
 
 def test_ft_frames_and_tare(peer):
     h = peer(ft=True).host
-    h.wake([8])
+    h.wake([*ARM_IDS, 8])
+    for _ in range(25):  # 50 ms of simulated time: the braked arm settles at rest
+        h.tick()
     w = h.dispatcher.expect([(8, Group.FT_FORCE), (8, Group.FT_TORQUE)])
     h.dispatcher.send(codec.make_get(8, codec.PROP_FT))
     frames = w.wait(0.5)
     force = codec.decode_ft_force(frames[(8, 10)][0].data)
-    assert np.linalg.norm(force) > 1.0  # the hand's weight hangs on the sensor
+    # At rest the sensor carries the hand's weight: 1.202 kg (wam_model §4.5, the sensor's own
+    # mass excluded) × 9.81 m/s² = 11.79 N. The tolerance is the slow sinking of the braked
+    # arm (accelerations of mm/s²) plus the 1/256 N resolution (spec §2.7): 0.05 N.
+    assert np.linalg.norm(force) == pytest.approx(1.202 * 9.81, abs=0.05)
     h.set(8, "FT", 0)  # tare
     r = h.dispatcher.request_frames(
         codec.make_get(8, codec.PROP_FT), {(8, 10): 1, (8, 11): 1}, timeout=0.5
     )
     assert np.linalg.norm(codec.decode_ft_force(r[(8, 10)][0].data)) < 0.5
     acc = h.dispatcher.request(codec.make_get(8, 64), [(8, Group.FT_ACCEL)], timeout=0.5)
-    assert (
-        0.5 < np.linalg.norm(codec.decode_ft_accel(acc[(8, 12)].data)) < 30
-    )  # specific force incl. gravity
+    # specific force at rest: gravity alone, 9.81 m/s² (the emulator's unit; spec §2.7 leaves
+    # m/s² or g open), within the 1/1024 resolution and the same slow sinking
+    assert np.linalg.norm(codec.decode_ft_accel(acc[(8, 12)].data)) == pytest.approx(9.81, abs=0.02)
