@@ -59,11 +59,11 @@ MODULES: dict[str, tuple[list[str], list[str]]] = {
     ),
     "goals": (
         ["learning/goals.py"],
-        ["tests/learning/test_learning_goals.py"],
+        ["tests/learning/test_learning_goals.py", "tests/learning/test_learning_goals_contract.py"],
     ),
     "graph": (
         ["learning/graph.py"],
-        ["tests/learning/test_learning_graph.py", "tests/learning/test_learning_transitions.py"],
+        ["tests/learning/test_learning_graph.py"],
     ),
     "skill": (
         ["learning/skill.py"],
