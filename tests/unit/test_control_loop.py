@@ -247,21 +247,38 @@ def test_realtime_runner_short_run_and_restores_gc():
     clock = RealTimeClock(sched_fifo=True, cpu=0)
     runner = LoopRunner(arm, [GravityCompensation(arm.model)], clock)
     s = runner.run(seconds=0.2, timeout=10)
-    assert s["ticks"] == 100
+    # 100 release points in 0.2 s; under a busy core some are skipped (never run late), so
+    # the ticks run plus the deadlines skipped is 100
+    assert s["ticks"] + s["skipped_deadlines"] == 100 and s["ticks"] >= 50
     g = s["clock"]
     assert g["clock"] == "realtime" and g["gc_frozen"] is True
     assert isinstance(g["sched_fifo"], bool) and "sched_fifo_requested" in g
     assert gc.isenabled() == gc_was and gc.get_freeze_count() == 0
     assert 0.15 < s["wall_s"] < 2.0  # loose: a noisy VM; the benchmark measures timing
     assert s["lateness_us"]["p50"] >= 0
-    assert all(0.0 < t <= 0.002 for t in arm.timeouts)  # reply deadline inside the period
+    # reply deadline inside the period; 0 when the thread was preempted past it (a busy core)
+    assert all(0.0 <= t <= 0.002 for t in arm.timeouts)
+
+
+def test_realtime_reply_timeout_is_what_is_left_of_the_fraction_never_negative():
+    c = RealTimeClock(freeze_gc=False, timer_slack_ns=None)
+    c.enter_thread(0.002)
+    try:
+        now = time.perf_counter()
+        assert c.reply_timeout(now - 1.0, 0.5) == 0.0  # preempted past the deadline
+        left = c.reply_timeout(now + 10.0, 0.5)  # a wake point in the future: all of it left
+        assert 10.0 < left <= 10.0 + 0.5 * 0.002
+    finally:
+        c.exit_thread()
 
 
 def test_realtime_runner_stop_and_error_from_thread():
     arm = _arm()
     runner = LoopRunner(arm, [GravityCompensation(arm.model)], RealTimeClock(freeze_gc=False))
     runner.start()
-    time.sleep(0.05)
+    deadline = time.monotonic() + 5.0  # wait for ticks, not for a fixed time (busy cores)
+    while runner.stats.ticks <= 5 and time.monotonic() < deadline:
+        time.sleep(0.005)
     assert runner.running
     runner.stop()
     s = runner.join(5)
