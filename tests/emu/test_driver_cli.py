@@ -57,7 +57,9 @@ def test_monitor_needs_an_end(capsys):
     assert code == 2 and err["error"] == "ConfigurationError"
 
 
-def test_hand_init_close(capsys):
+def test_hand_init_then_move(capsys):
+    """The CLI's hand commands (each is a fresh --sim session); that HI then CLOSE really
+    closes the fingers is tests/emu/test_hand_close_truth.py, against the simulated joints."""
     code, (obj,) = _run(capsys, "hand", "init", *SIM)
     assert code == 0 and all(abs(c) < 2000 for c in obj["counts"])
     code, (obj,) = _run(capsys, "hand", "move", "--radians", "1", "1", "1", "0", "--digits", "grasp", *SIM)
