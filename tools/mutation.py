@@ -51,6 +51,7 @@ MODULES: dict[str, tuple[list[str], list[str]]] = {
             "tests/unit/test_dbc.py",
             "tests/unit/test_vectors.py",
             "tests/unit/test_puck_ids.py",
+            "tests/unit/test_codec_contract.py",
         ],
     ),
     "transmission": (
@@ -90,12 +91,7 @@ MODULES: dict[str, tuple[list[str], list[str]]] = {
     ),
     "fw_motor": (
         ["sim_bus/firmware/motor.py"],
-        [
-            "tests/emu/test_peer_properties.py",
-            "tests/emu/test_peer_control.py",
-            "tests/emu/test_ground_truth_hold.py",
-            "tests/emu/test_fw_motor.py",
-        ],
+        ["tests/emu/test_fw_motor.py", "tests/emu/test_ground_truth_hold.py"],
     ),
     "fw_safety": (
         ["sim_bus/firmware/safety.py"],
