@@ -52,6 +52,10 @@ MODULES: dict[str, tuple[list[str], list[str]]] = {
             "tests/unit/test_vectors.py",
             "tests/unit/test_puck_ids.py",
             "tests/unit/test_codec_contract.py",
+            # the 10^4-frame fuzz test (4 s) would run for every decoder mutant; it checks
+            # that errors are typed, which the contract tests pin one by one
+            "--deselect",
+            "tests/unit/test_codec_errors.py::test_random_frames_only_raise_typed_errors",
         ],
     ),
     "transmission": (
@@ -129,8 +133,17 @@ with open("mutants/report.json", "w") as f:
 _BUCKET = {"killed": "killed", "survived": "survived", "timeout": "timeout", "no tests": "no_tests"}
 
 
-def _existing(paths: list[str]) -> list[str]:
-    return [p for p in paths if (ROOT / p).exists()]
+def _existing(args: list[str]) -> list[str]:
+    """Test paths that exist, and pytest options (``--deselect X``) as they are."""
+    out: list[str] = []
+    keep_next = False
+    for a in args:
+        if keep_next or a.startswith("-"):
+            out.append(a)
+            keep_next = a.startswith("-") and "=" not in a
+        elif (ROOT / a).exists():
+            out.append(a)
+    return out
 
 
 def run_module(name: str, children: int, keep: bool, survivors: Path | None) -> dict:
