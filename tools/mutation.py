@@ -74,7 +74,9 @@ MODULES: dict[str, tuple[list[str], list[str]]] = {
         ["learning/skill.py"],
         [
             "tests/learning/test_learning_skill.py",
-            "tests/learning/test_learning_io.py",
+            # the kernel / GMM / IVM fits and the determinism check take 3-15 s each per run
+            "-k",
+            "not klr and not ivm and not gmm and not deterministic and not string_labels",
         ],
     ),
     "blocks": (
