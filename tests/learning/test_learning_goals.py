@@ -217,7 +217,12 @@ def test_noise_sweep_error_is_consistent_with_sigma():
     errors = np.array(errors)
     assert np.all(np.diff(errors) > 0), errors
     ratio = errors / np.array(sigmas)
-    assert np.all((ratio > 0.1) & (ratio < 2.0)), ratio
+    # Bounds from the noise model, not from observed output: with 8 demonstrations whose goals
+    # scatter as N(g, σ²), no estimator does better on average than their mean, whose mean
+    # absolute error is σ·sqrt(2/π)/sqrt(8) = 0.28σ (0.2 leaves room for the 20-trial sampling
+    # spread); and the learned goal lies among the 8 demonstrated goals, so its error is at most
+    # their largest deviation, on average E[max of 8 |N(0,1)|] ≈ 1.63σ.
+    assert np.all((ratio > 0.2) & (ratio < 1.63)), ratio
 
 
 def test_baselines():
