@@ -168,3 +168,51 @@ def test_peer_clock_reads_x6_then_x7_and_treats_failure_as_hardware():
 
     assert sim_clock.peer_clock(silent) is None
     assert sim_clock.peer_clock(lambda name: "junk") is None
+
+
+# ------------------------------------------------------------------ building the tables
+
+
+def test_tables_rebuilt_from_their_rows_are_the_module_tables():
+    """Building a table (done once at import, where mutation testing cannot see it) from the
+    module's rows gives the same tables, with the rows' widths, synonyms and meanings."""
+    from wamctl.puck import properties as P
+
+    rows = {
+        "monitor": P._UNIVERSAL + P._MONITOR_ONLY,
+        "motor": P._UNIVERSAL + P._COMMON + P._MOTOR_ONLY,
+        "safety": P._UNIVERSAL + P._COMMON + P._SAFETY_ONLY,
+        "ft": P._UNIVERSAL + P._COMMON + P._FT_ONLY,
+    }
+    module = {"monitor": MONITOR_TABLE, "motor": MOTOR_TABLE, "safety": SAFETY_TABLE, "ft": FT_TABLE}
+    for key, r in rows.items():
+        rebuilt = P.PropertyTable(module[key].name, P._props(r))
+        assert rebuilt.properties == module[key].properties, key
+        assert len(rebuilt) == len(r)
+    stat = P._props([(5, "STAT", 16, (), "status")])[0]
+    assert (stat.id, stat.name, stat.width, stat.synonyms, stat.meaning) == (5, "STAT", 16, (), "status")
+    t = P._props([(42, "T", 16, ("TORQ",))])[0]
+    assert t.synonyms == ("TORQ",) and t.meaning == ""
+    bare = P._props([(48, "P", 32)])[0]
+    assert (bare.width, bare.synonyms, bare.meaning) == (32, (), "")
+    assert MOTOR_TABLE["T"].synonyms == ("TORQ",)
+
+
+@pytest.mark.parametrize(
+    ("props", "message"),
+    [
+        ([(1, "A", 16), (1, "B", 16)], r"^t: id 1 used twice$"),
+        ([(1, "A", 16), (2, "A", 16)], r"^t: name A used twice$"),
+        ([(1, "A", 16, ("B",)), (2, "B", 16)], r"^t: name B used twice$"),
+        ([(128, "A", 16)], r"^t: bad property "),
+        ([(-1, "A", 16)], r"^t: bad property "),
+        ([(1, "A", 24)], r"^t: bad property "),
+    ],
+)
+def test_table_construction_refuses_clashes(props, message):
+    from wamctl.puck import properties as P
+
+    with pytest.raises(ValueError, match=message):
+        P.PropertyTable("t", P._props(props))
+    ok = P.PropertyTable("t", P._props([(0, "A", 16), (127, "B", 32)]))
+    assert ok.by_id(127).name == "B" and ok["a"].id == 0
