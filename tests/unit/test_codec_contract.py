@@ -50,6 +50,11 @@ def h(s: str) -> bytes:
         (lambda: codec.encode_ft_torque([1.0, float("nan"), 0.0]), r"^F/T torque: NaN$"),
         (lambda: codec.decode_ft_accel(h("00 00 00 00 00")), r"^F/T accel: DLC must be 6 or 7, got 5$"),
         (lambda: codec.decode_ft_force(1), r"^F/T force: expected bytes, got int$"),
+        (lambda: codec.decode_ft_torque(h("00")), r"^F/T torque: DLC must be 6 or 7, got 1$"),
+        (lambda: codec.encode_ft_accel([0.0]), r"^F/T accel: expected 3 values, got 1$"),
+        (lambda: codec.decode_set("85"), r"^SET: expected bytes, got str$"),
+        (lambda: codec.decode_tactile_frame(0), r"^tactile: expected bytes, got int$"),
+        (lambda: codec.unpack_torques(()), r"^packed torques: expected bytes, got tuple$"),
         (lambda: codec.encode_tactile_full([0] * 23), r"^tactile pad has 24 cells, got 23$"),
         (lambda: codec.encode_tactile_full([0] * 23 + [4096]), r"^tactile cell 4096 outside 12 bits$"),
         (lambda: codec.encode_tactile_full([-1] + [0] * 23), r"^tactile cell -1 outside 12 bits$"),
@@ -112,7 +117,7 @@ def test_torque_saturation_and_floor():
     assert codec.unpack_torques(bytearray(h("AA 7F FC 00 00 00 00 00"))) == (8191, 0, 0, 0)
     msg = codec.make_packed_torques(2, [1000, -2000, 3000])
     assert (msg.arbitration_id, bytes(msg.data)) == (0x402, h("AA 0F A3 83 02 EE 00 00"))
-    assert not msg.is_extended_id
+    assert msg.is_extended_id is False
 
 
 def test_ft_scaling_saturation_and_seventh_byte():
@@ -121,6 +126,7 @@ def test_ft_scaling_saturation_and_seventh_byte():
     assert codec.encode_ft_accel([1.0, -1.0, 9.81]) == bytes.fromhex("0004 00FC") + round(9.81 * 1024).to_bytes(2, "little")
     assert codec.decode_ft_accel(h("00 04 00 FC 00 00")) == (1.0, -1.0, 0.0)
     assert codec.decode_ft_torque(h("00 10 00 F0 00 00")) == (1.0, -1.0, 0.0)
+    assert codec.encode_ft_torque([1.0, -1.0, 0.0]) == h("00 10 00 F0 00 00")  # × 4096
 
 
 def test_tactile_layout_by_hand():

@@ -58,6 +58,18 @@ def test_can_id_refuses_fields_out_of_range(args, kw, message):
         can_id(*args, **kw)
 
 
+def test_split_id_of_the_lowest_and_highest_ids():
+    assert split_id(0) == (0, 0, False) and split_id(0x7FF) == (31, 31, True)
+
+
+def test_firmware_range_bounds_are_inclusive():
+    from wamctl.puck.properties import FirmwareRange
+
+    r = FirmwareRange(PuckType.MOTOR, 175, 200, MOTOR_TABLE)
+    assert [r.covers(v) for v in (174, 175, 200, 201)] == [False, True, True, False]
+    assert FirmwareRange(PuckType.MOTOR, 175, None, MOTOR_TABLE).covers(10**6)
+
+
 @pytest.mark.parametrize("bad", [-1, 0x800, 1.5, "0x404", None])
 def test_split_id_refuses_non_11_bit(bad):
     with pytest.raises(ProtocolError, match=r"^not an 11-bit CAN id: "):
