@@ -68,7 +68,7 @@ MODULES: dict[str, tuple[list[str], list[str]]] = {
     ),
     "graph": (
         ["learning/graph.py"],
-        ["tests/learning/test_learning_graph.py"],
+        ["tests/learning/test_learning_graph.py", "tests/learning/test_learning_graph_contract.py"],
     ),
     "skill": (
         ["learning/skill.py"],
