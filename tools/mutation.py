@@ -81,7 +81,7 @@ MODULES: dict[str, tuple[list[str], list[str]]] = {
     ),
     "blocks": (
         ["wamctl/control/blocks.py"],
-        ["tests/unit/test_control_blocks.py"],
+        ["tests/unit/test_control_blocks.py", "tests/unit/test_control_blocks_contract.py"],
     ),
     "loop": (
         ["wamctl/control/loop.py"],
