@@ -85,7 +85,7 @@ MODULES: dict[str, tuple[list[str], list[str]]] = {
     ),
     "loop": (
         ["wamctl/control/loop.py"],
-        ["tests/unit/test_control_loop.py"],
+        ["tests/unit/test_control_loop.py", "tests/unit/test_control_loop_contract.py"],
     ),
     "low_level": (
         ["wamctl/robot/low_level.py"],
