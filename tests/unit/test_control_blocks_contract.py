@@ -159,3 +159,25 @@ def test_tool_drift_every_n_ticks():
     d.update(state([0.5, 0.0], tick=3))
     assert d.max_drift == 0.5
     assert ToolDrift(Point(), every=0).every == 1
+
+
+def test_wam7w_gains_are_the_spec_table_and_read_only():
+    from wamctl.control import blocks as B
+
+    # spec §7.1: joint PID kp / ki / kd and control_signal_limit, typed in here
+    assert B.KP_WAM7W.tolist() == [900, 2500, 600, 500, 50, 50, 8]
+    assert B.KI_WAM7W.tolist() == [2.5, 5, 2, 0.5, 0.5, 0.5, 0.1]
+    assert B.KD_WAM7W.tolist() == [10, 20, 5, 2, 0.5, 0.5, 0.05]
+    assert B.CONTROL_SIGNAL_LIMIT_WAM7W.tolist() == [25, 20, 15, 15, 5, 5, 5]
+    # the helper that froze them (run at import): float, read-only
+    a = B._ro([1, 2])
+    assert a.dtype == np.float64 and a.tolist() == [1.0, 2.0]
+    with pytest.raises(ValueError):
+        a[0] = 5.0
+
+
+def test_an_explicit_size_wins_over_the_model():
+    assert GravityCompensation(Point(), n=3).n == 3
+    assert ToolDrift(Point(), n=3).out.shape == (3,)
+    assert JointHold(Point(), n=3, kp=1.0, ki=0.0, kd=0.0, limit=5.0).goal.shape == (3,)
+    assert JointHold(None).n == 7  # no model: the WAM's 7
