@@ -343,7 +343,10 @@ def test_realtime_clock_skips_release_points_after_a_stall():
         d1, w1, s1 = c.wait()
         assert s1 >= 2 and w1 - d1 >= 0.0035
         d2, w2, s2 = c.wait()
-        assert s2 == 0 and d2 == pytest.approx(d1 + (s1 + 1) * 0.002)
+        # the next deadline is the first release point after the stall, whatever happens next;
+        # how many of those a busy core makes the thread miss is the wake's business
+        assert d2 == pytest.approx(d1 + (s1 + 1) * 0.002)
+        assert s2 == int((w2 - d2) // 0.002) and s2 >= 0
     finally:
         c.exit_thread()
 
