@@ -339,3 +339,60 @@ def test_zeroing_flag_and_position_step_listeners():
     sm.ignore_next_velocity_fault()
     assert a.n == 2 and len(sm._step_listeners) == 1  # the dead listener is dropped
     assert repr(sm).startswith("SafetyModule(puck=")
+
+
+def test_mode_property_id_comes_from_the_puck_table():
+    class OtherTable(MemoryPuck):
+        def prop(self, name):
+            from types import SimpleNamespace
+
+            return SimpleNamespace(id=99)
+
+    assert SafetyModule(OtherTable(), config_spacing=0.0).mode_prop_id == 99
+
+    class NoTable(MemoryPuck):
+        def has(self, name):
+            return False
+
+    assert SafetyModule(NoTable(), config_spacing=0.0).mode_prop_id == 8  # spec §3.3 MODE
+
+
+def test_mode_passes_timeout_and_retries_on():
+    sm, p = module()
+    seen = []
+
+    def get(name, timeout=None, retries=None):
+        seen.append((name, timeout, retries))
+        return 2
+
+    p.get = get
+    assert sm.mode(0.3, 4) is SafetyMode.ACTIVE
+    assert seen == [("MODE", 0.3, 4)]
+
+
+def test_check_active_reports_the_mode_it_read():
+    sm, p = module()
+    modes = iter([1, 0, 0])  # IDLE when checked, E-stop by the time the reason is read
+    real_get = p.get
+    p.get = lambda name, timeout=None, retries=None: next(modes) if name == "MODE" else real_get(name)
+    with pytest.raises(SafetyFault) as ei:
+        sm.check_active()
+    assert ei.value.code == "idle"
+
+
+def test_fault_quotes_the_velocity_limit():
+    sm, _ = module(PEN=encode_pendant(velocity="FAULT"), VL2=6144)
+    assert "(VL2 = 1.50 m/s)" in str(sm.fault(1))
+
+
+def test_limit_boundaries():
+    sm, p = module()
+    sm.set_torque_limit(0.0001, 0.0)  # 0.27 puck units: small, but a limit
+    assert p.writes[0] == ("TL2", 0, False)
+    sm.set_torque_limit(0.0)
+    with pytest.raises(ConfigurationError, match=r"^torque fault limit 32768\.0 N·m × IPNM 1 does not fit"):
+        sm.set_torque_limit(32768.0, 0.0, ipnm=1)
+    sm.set_torque_limit(32767.0, 0.0, ipnm=1)
+    assert p.writes[-2] == ("TL2", 32767, False)
+    sm.set_velocity_limit(1.0, 1.0)  # a warning equal to the fault is allowed
+    assert p.writes[-2:] == [("VL2", 4096, False), ("VL1", 4096, True)]
