@@ -22,6 +22,12 @@ from wamctl.robot import connect
 
 pytestmark = pytest.mark.timeout(120)
 
+#: Lockstep: simulated time only moves with GET P, so waiting longer for a reply costs no
+#: simulated time; 2 s of wall clock keeps a busy machine from turning a slow reply into a
+#: "missed" one (the default 0.1 s does under load).
+def lockstep():
+    return LockstepClock(reply_timeout=2.0)
+
 
 def random_poses(dyn, n, seed):
     """Seeded poses inside 60 % of the joint ranges with the tool well above the base."""
@@ -59,7 +65,7 @@ def test_gravity_compensation_holds_the_arm_from_random_poses(robot_on, dyn, k):
     wam = robot.wam
     drift = ToolDrift(dyn)
     runner = LoopRunner(wam, [GravityCompensation(dyn), drift, arm_torque_limits(wam)],
-                        LockstepClock(), estimator=arm_estimator(wam, 0.002))
+                        lockstep(), estimator=arm_estimator(wam, 0.002))
     s = runner.run(seconds=10.0, timeout=100)
     assert s["ticks"] == 5000 and s["missed_replies"] == 0
     assert server.sim_time == pytest.approx(10.0, abs=0.05)
@@ -79,7 +85,7 @@ def test_joint_hold_converges(robot_on, dyn):
     wam = robot.wam
     hold = JointHold(dyn, q_goal=goal)
     errs = []
-    runner = LoopRunner(wam, [hold, arm_torque_limits(wam)], LockstepClock(),
+    runner = LoopRunner(wam, [hold, arm_torque_limits(wam)], lockstep(),
                         estimator=arm_estimator(wam, 0.002),
                         on_tick=lambda st: errs.append(np.max(np.abs(st.q - goal))) if st.tick % 50 == 0 else None)
     runner.run(seconds=4.0, timeout=60)
@@ -97,7 +103,7 @@ def test_run_gravity_compensation_waits_for_activation(sim_server, dyn):
     d = Dispatcher(bus)
     try:
         robot = connect(d, wake_settle=0.05, ft=False)
-        res = run_gravity_compensation(robot.wam, seconds=2.0, clock=LockstepClock(), dynamics=dyn)
+        res = run_gravity_compensation(robot.wam, seconds=2.0, clock=lockstep(), dynamics=dyn)
     finally:
         d.close()
         bus.shutdown()

@@ -95,7 +95,9 @@ def test_driver_joint_velocity_is_the_true_joint_velocity(robot_on, dyn):
         server.world.set_arm_joint_positions(LOADED)
     server.refresh()
     t0 = server.sim_time
-    r = wam.update(now=t0)
+    # lockstep: a reply comes once the emulator has stepped its physics; a generous wall-clock
+    # wait (1 s, not the real-time tick's 1.5 ms) keeps a busy machine from dropping one
+    r = wam.update(timeout=1.0, now=t0)
     q_prev = server.world.arm_joint_positions().copy()
     # hold gravity at the loaded pose and push J1 (no gravity on J1): the arm moves. Kept short
     # (0.15 s) and slow enough that the driver's jump check never rejects a reading.
@@ -104,7 +106,7 @@ def test_driver_joint_velocity_is_the_true_joint_velocity(robot_on, dyn):
     true_dq = np.zeros(7)
     for k in range(1, 76):
         wam.command_torques(dyn.gravity(r.q) + push)
-        r = wam.update(now=t0 + k * PERIOD)
+        r = wam.update(timeout=1.0, now=t0 + k * PERIOD)
         q = server.world.arm_joint_positions().copy()
         true_dq = (q - q_prev) / PERIOD  # the mean velocity over the tick: what a backward
         q_prev = q  # difference of exact positions gives
