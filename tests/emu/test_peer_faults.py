@@ -34,8 +34,12 @@ def test_drop_rate_loses_replies(woken):
             codec.make_get_positions(), [(n, 3) for n in ARM_IDS], timeout=0.05, partial=True
         )
         lost += 7 - len(r)
-    assert 40 < lost < 140  # about 30 % of 280
-    assert server.faults.dropped == lost
+    # the emulator drops binomial(280, 0.3) replies: 84 ± 7.7, so 40..140 is ±5 σ
+    dropped = server.faults.dropped
+    assert 40 < dropped < 140
+    # every dropped reply is missed; on a busy machine a reply slower than the 50 ms wait is
+    # missed too, so the host can only see more losses than the drops, never fewer
+    assert lost >= dropped
     server.faults.drop_rate = 0.0
     assert len(h.positions()) == 7
 
