@@ -139,8 +139,10 @@ def test_drop_rate_trips_the_watchdog_and_isolated_drops_do_not(robot_on, dyn):
     server, robot = robot_on(seed=2)
     wam = robot.wam
     server.faults.drop_rate = 0.003  # ~2 % of ticks lose a reply: isolated, tolerated
+    # a dropped reply costs the whole wait (wall time, ~20 of them here), but a wait of 20 ms
+    # turns slow replies on a busy machine into misses that are not isolated: 0.25 s
     runner = LoopRunner(wam, [GravityCompensation(dyn), arm_torque_limits(wam)],
-                        LockstepClock(reply_timeout=0.02), estimator=arm_estimator(wam, 0.002),
+                        LockstepClock(reply_timeout=0.25), estimator=arm_estimator(wam, 0.002),
                         watchdog=Watchdog(max_missed=5))
     s = runner.run(seconds=2.0, timeout=60)
     assert s["ticks"] == 1000 and s["missed_replies"] > 0
