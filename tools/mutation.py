@@ -193,6 +193,23 @@ def run_module(name: str, children: int, keep: bool, survivors: Path | None) -> 
     }
 
 
+def status() -> dict:
+    """Per mutated file of the run in ``mutants/``: mutants checked so far, by outcome."""
+    out: dict[str, dict] = {}
+    codes = {1: "killed", 3: "killed", 0: "survived", 33: "no_tests", 5: "no_tests",
+             36: "timeout", -24: "timeout", 24: "timeout", 152: "timeout", 255: "timeout",
+             None: "pending"}
+    for meta in sorted((ROOT / "mutants").rglob("*.py.meta")):
+        data = json.loads(meta.read_text())
+        counts: dict[str, int] = {}
+        for code in data.get("exit_code_by_key", {}).values():
+            key = codes.get(code, "other")
+            counts[key] = counts.get(key, 0) + 1
+        if counts:
+            out[str(meta.relative_to(ROOT / "mutants"))[: -len(".meta")]] = counts
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--only", default="", help="comma-separated module names (see --list)")
@@ -200,7 +217,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--children", type=int, default=1, help="mutmut worker processes")
     parser.add_argument("--keep", action="store_true", help="leave mutants/ for `mutmut show`")
     parser.add_argument("--survivors", type=Path, help="append surviving mutants' diffs here")
+    parser.add_argument("--status", action="store_true",
+                        help="counts so far of a run in progress (reads mutants/*.meta)")
     args = parser.parse_args(argv)
+    if args.status:
+        print(json.dumps(status(), indent=2))
+        return 0
     if args.list:
         table = {k: {"files": g, "tests": _existing(t)} for k, (g, t) in MODULES.items()}
         print(json.dumps(table, indent=2))
