@@ -265,3 +265,16 @@ def test_attractor_goals_pass_order_times_and_discard_on():
     good = np.column_stack([expo(1.0, 0.0, 0.2), expo(2.0, 0.0, 0.2)])
     assert fit_attractor_goals([short, good]) == pytest.approx([1.0, 2.0], abs=1e-4)
     assert fit_attractor_goals([good, short]) == pytest.approx([1.0, 2.0], abs=1e-4)
+
+
+def test_mean_end_points_uses_the_last_sample():
+    segs = [np.array([[0.0], [5.0], [1.0]]), np.array([[0.0], [7.0], [3.0]])]
+    assert goal_mean_end_points(segs).tolist() == [2.0]
+
+
+def test_attractor_goals_edges_of_the_shared_rate_search():
+    good = np.column_stack([expo(1.0, 0.0, 0.2), expo(2.0, 0.0, 0.2)])
+    assert fit_attractor_goals([good], discard_start=0.9) == pytest.approx([1.0, 2.0], abs=1e-3)
+    # a segment of exactly order + 3 = 4 samples takes part, with its own searched rate
+    four = np.column_stack([expo(1.0, 0.0, 0.5, n=4), expo(3.0, 0.0, 0.5, n=4)])
+    assert fit_attractor_goals([four]) == pytest.approx([1.0, 3.0], abs=1e-4)
