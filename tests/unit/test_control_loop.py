@@ -25,7 +25,6 @@ from wamctl.control import (
 from wamctl.control.testing import FakeArm, PendulumModel
 from wamctl.errors import ConfigurationError, ControlError, SafetyFault, WatchdogError
 
-
 #: These tests check the runner's thread handling and accounting, not the machine: a busy core
 #: (other processes, the suite under load) stalls the thread for tens of ms, which the default
 #: watchdog rightly treats as a fault. So they run with a watchdog that only counts.

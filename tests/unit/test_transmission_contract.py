@@ -52,7 +52,7 @@ def test_non_square_matrix_is_refused_as_non_square(bad):
 
 def test_near_singular_matrix_is_refused():
     # well conditioned (cond = 1) but |det| = 1e-14 < 1e-12
-    with pytest.raises(ConfigurationError, match="^j2mp is singular$"):
+    with pytest.raises(ConfigurationError, match=r"^j2mp is singular$"):
         ArmTransmission(1e-7 * np.eye(2), 4096, 2700)
 
 
