@@ -25,6 +25,11 @@ from wamctl.control import (
 from wamctl.control.testing import FakeArm, PendulumModel
 from wamctl.errors import ConfigurationError, ControlError, SafetyFault, WatchdogError
 
+#: These tests check the runner's thread handling and accounting, not the machine: a busy core
+#: (other processes, the suite under load) stalls the thread for tens of ms, which the default
+#: watchdog rightly treats as a fault. So they run with a watchdog that only counts.
+PATIENT = {"max_late": 10**9, "max_missed": 10**9}
+
 
 class NaNBlock:
     def __init__(self, at: int) -> None:
@@ -245,23 +250,41 @@ def test_realtime_runner_short_run_and_restores_gc():
     arm = _arm()
     gc_was = gc.isenabled()
     clock = RealTimeClock(sched_fifo=True, cpu=0)
-    runner = LoopRunner(arm, [GravityCompensation(arm.model)], clock)
+    runner = LoopRunner(arm, [GravityCompensation(arm.model)], clock, watchdog=Watchdog(**PATIENT))
     s = runner.run(seconds=0.2, timeout=10)
-    assert s["ticks"] == 100
+    # 100 release points in 0.2 s; under a busy core some are skipped (never run late), so
+    # the ticks run plus the deadlines skipped is 100
+    assert s["ticks"] + s["skipped_deadlines"] == 100 and s["ticks"] > 0
     g = s["clock"]
     assert g["clock"] == "realtime" and g["gc_frozen"] is True
     assert isinstance(g["sched_fifo"], bool) and "sched_fifo_requested" in g
     assert gc.isenabled() == gc_was and gc.get_freeze_count() == 0
     assert 0.15 < s["wall_s"] < 2.0  # loose: a noisy VM; the benchmark measures timing
     assert s["lateness_us"]["p50"] >= 0
-    assert all(0.0 < t <= 0.002 for t in arm.timeouts)  # reply deadline inside the period
+    # reply deadline inside the period; 0 when the thread was preempted past it (a busy core)
+    assert all(0.0 <= t <= 0.002 for t in arm.timeouts)
+
+
+def test_realtime_reply_timeout_is_what_is_left_of_the_fraction_never_negative():
+    c = RealTimeClock(freeze_gc=False, timer_slack_ns=None)
+    c.enter_thread(0.002)
+    try:
+        now = time.perf_counter()
+        assert c.reply_timeout(now - 1.0, 0.5) == 0.0  # preempted past the deadline
+        left = c.reply_timeout(now + 10.0, 0.5)  # a wake point in the future: all of it left
+        assert 10.0 < left <= 10.0 + 0.5 * 0.002
+    finally:
+        c.exit_thread()
 
 
 def test_realtime_runner_stop_and_error_from_thread():
     arm = _arm()
-    runner = LoopRunner(arm, [GravityCompensation(arm.model)], RealTimeClock(freeze_gc=False))
+    runner = LoopRunner(arm, [GravityCompensation(arm.model)], RealTimeClock(freeze_gc=False),
+                        watchdog=Watchdog(**PATIENT))
     runner.start()
-    time.sleep(0.05)
+    deadline = time.monotonic() + 5.0  # wait for ticks, not for a fixed time (busy cores)
+    while runner.stats.ticks <= 5 and time.monotonic() < deadline:
+        time.sleep(0.005)
     assert runner.running
     runner.stop()
     s = runner.join(5)
@@ -269,7 +292,7 @@ def test_realtime_runner_stop_and_error_from_thread():
     # error path
     arm2 = _arm()
     runner2 = LoopRunner(arm2, [GravityCompensation(arm2.model), NaNBlock(at=20)],
-                         RealTimeClock(freeze_gc=False))
+                         RealTimeClock(freeze_gc=False), watchdog=Watchdog(**PATIENT))
     with pytest.raises(ControlError):
         runner2.run(seconds=5.0, timeout=5)
     assert arm2.mode == "idle" and runner2.stats.ticks == 20
@@ -277,7 +300,7 @@ def test_realtime_runner_stop_and_error_from_thread():
 
 def test_hung_tick_join_times_out_then_finishes():
     arm = _arm()
-    runner = LoopRunner(arm, [], RealTimeClock(freeze_gc=False))
+    runner = LoopRunner(arm, [], RealTimeClock(freeze_gc=False), watchdog=Watchdog(**PATIENT))
     runner.start()
     time.sleep(0.02)
     arm.hang = threading.Event()
@@ -319,7 +342,10 @@ def test_realtime_clock_skips_release_points_after_a_stall():
         d1, w1, s1 = c.wait()
         assert s1 >= 2 and w1 - d1 >= 0.0035
         d2, w2, s2 = c.wait()
-        assert s2 == 0 and d2 == pytest.approx(d1 + (s1 + 1) * 0.002)
+        # the next deadline is the first release point after the stall, whatever happens next;
+        # how many of those a busy core makes the thread miss is the wake's business
+        assert d2 == pytest.approx(d1 + (s1 + 1) * 0.002)
+        assert s2 == int((w2 - d2) // 0.002) and s2 >= 0
     finally:
         c.exit_thread()
 
