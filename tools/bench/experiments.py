@@ -12,7 +12,9 @@ Prints one JSON object.
   warmed up first (its spawn start-up is reported apart as ``pool_start_s``). Target ≥ 1.7
   on 2 free cores.
 * ``identical``: the two runs' trial results are equal (they should be; ``differences`` lists
-  what was not: measured once at load 11 on 2 cores, they were not).
+  what was not). Once, at load 11 on 2 cores, they were not: a preempted control thread then
+  skipped replies already queued, which the dispatcher no longer does; on the quiet machine
+  after that fix they were identical.
 
 Setup (not timed): one teach job (2 demonstrations, σ = 1 cm) and one skill (global graph,
 LR). ``--quick``: 2 trials instead of 4.
