@@ -730,23 +730,20 @@ class SimServer:
         safety = self.safety
         if safety.between_samples or not safety.online:
             return None
-        q = self.arm_plant.q
         frames: list[Frame] = []
         raws: list[int] = []
         ready = Status.READY
+        encode = codec.encode_position
         for p in targets:
             if (
-                not p.powered
-                or p._offline_until
-                or p._stuck_count is not None
+                not p.online
                 or p.values["STAT"] != ready
                 or "position_frame" in p.__dict__  # replaced on the instance (a test records)
             ):
                 return None
-            raw = ((round(q[p.axis] * p._cpr) + p.offset + 0x200000) & 0x3FFFFF) - 0x200000
-            r = raw & 0x3FFFFF
+            raw = p.wrapped_count()  # what position_frame sends, through the one codec
             raws.append(raw)
-            frames.append((p._pos_base, bytes((0x80 | (r >> 16), (r >> 8) & 0xFF, r & 0xFF))))
+            frames.append((p.position_reply_id, encode(raw)))
         for p in targets:
             p.stats["gets"] += 1
         safety.overhear_arm_positions(raws)

@@ -324,10 +324,19 @@ class MotorPuck(PuckFirmware):
         """Secondary encoder count, or ``None`` without one (WAM pucks here: none)."""
         return None
 
+    @property
+    def position_reply_id(self) -> int:
+        """CAN id of this puck's position reply (to group MOTOR_POSITION)."""
+        return self._pos_base
+
+    def wrapped_count(self) -> int:
+        """The 22-bit value the position reply carries (:func:`codec.wrap_position` of P)."""
+        return codec.wrap_position(self.count())
+
     def position_frame(self) -> Frame:
         sec = self.secondary_count()
         data = codec.encode_position(
-            codec.wrap_position(self.count()), None if sec is None else codec.wrap_position(sec)
+            self.wrapped_count(), None if sec is None else codec.wrap_position(sec)
         )
         return self._pos_base, data
 

@@ -348,13 +348,7 @@ class Dispatcher:
         if msg.is_error_frame:
             self._on_error_frame(msg)
             return
-        # _key_of inlined (every frame)
-        aid = msg.arbitration_id
-        if msg.is_extended_id or msg.is_remote_frame or not aid & GROUP_FLAG or aid > 0x7FF:
-            key = None
-        else:
-            src = (aid & FROM_MASK) >> 5
-            key = (src, aid & NODE_ID_MASK) if src else None
+        key = _key_of(msg)
         if key is None:
             self.unsolicited["foreign"] += 1
             return

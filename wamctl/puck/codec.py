@@ -284,15 +284,8 @@ def pack_torques(values: Sequence[float]) -> bytes:
     if n > 4:
         raise ProtocolError(f"a packed torque frame holds at most 4 values, got {n}")
     word = 0
-    for v in values:  # saturate_torque inlined (every tick, every torque slot)
-        if v != v:
-            raise ProtocolError("torque value is NaN")
-        t = (
-            MAX_PUCK_TORQUE
-            if v >= MAX_PUCK_TORQUE
-            else (-MAX_PUCK_TORQUE if v <= -MAX_PUCK_TORQUE else math.floor(v))
-        )
-        word = (word << 14) | (t & 0x3FFF)
+    for v in values:
+        word = (word << 14) | (saturate_torque(v) & 0x3FFF)
     word <<= 14 * (4 - n)
     return _TORQUE_PREFIX + word.to_bytes(7, "big")
 
