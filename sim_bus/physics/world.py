@@ -628,8 +628,9 @@ class World:
     def scale_friction(self, factor: float, body: str | None = None) -> list[str]:
         """Scale the sliding friction of a scene object's geoms by ``factor`` (< 1: it slips).
 
-        The originals are kept: the factor always applies to them, and ``factor == 1.0``
-        restores them and forgets them (the fault injector's ``slip``).
+        The originals are kept: the factor always applies to them. ``factor == 1.0`` restores
+        and forgets them: for ``body`` only that body's, without ``body`` every geom ever
+        scaled (robot bodies scaled by name included) (the fault injector's ``slip``).
 
         Parameters
         ----------
@@ -646,12 +647,15 @@ class World:
         """
         model = self.model
         saved = self._friction_saved
+
+        def body_of(g: int) -> str:
+            return mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY,
+                                     int(model.geom_bodyid[g])) or ""
+
         names = []
+        changed = []
         for g in range(model.ngeom):
-            bname = (
-                mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, int(model.geom_bodyid[g]))
-                or ""
-            )
+            bname = body_of(g)
             if body is not None and bname != body:
                 continue
             if body is None and (
@@ -662,8 +666,18 @@ class World:
                 saved[g] = model.geom_friction[g].copy()
             model.geom_friction[g] = saved[g] * factor
             names.append(bname)
+            changed.append(g)
         if factor == 1.0:
-            saved.clear()
+            if body is None:
+                # restore everything ever scaled, robot bodies named explicitly included
+                for g, original in saved.items():
+                    if g not in changed:
+                        model.geom_friction[g] = original
+                        names.append(body_of(g))
+                saved.clear()
+            else:  # only this body's originals are forgotten; others stay restorable
+                for g in changed:
+                    del saved[g]
         return sorted(set(names))
 
     @property

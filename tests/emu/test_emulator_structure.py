@@ -117,3 +117,26 @@ def codec_prop(name: str) -> int:
     from wamctl.puck.properties import SAFETY_TABLE
 
     return SAFETY_TABLE[name].id
+
+
+def test_one_restore_undoes_every_scaled_body_and_a_body_restore_keeps_the_others():
+    """A slip that also scaled hand bodies by name is undone by one ``scale_friction(1.0)``
+    to the exact originals; restoring one body leaves the others restorable (their
+    originals are not forgotten, so a later scale does not take a scaled value as original)."""
+    from sim_bus.physics import World
+
+    w = World("pick_place", seed=0, hand=True)
+    m = w.model
+    before = m.geom_friction.copy()
+    finger = next(m.body(i).name for i in range(m.nbody) if m.body(i).name.startswith("bhand"))
+    w.scale_friction(0.1)             # the object
+    w.scale_friction(0.1, finger)     # and a hand body, by name
+    assert not np.array_equal(m.geom_friction, before)
+    w.scale_friction(1.0, finger)     # this body only
+    w.scale_friction(0.5)             # the object again: from its true original
+    w.scale_friction(1.0)
+    np.testing.assert_array_equal(m.geom_friction, before)
+    assert not w.friction_scaled
+    w.scale_friction(0.1, finger)
+    w.scale_friction(1.0)             # every scaled geom, the hand's included
+    np.testing.assert_array_equal(m.geom_friction, before)

@@ -152,11 +152,7 @@ class _Slipper:
             self.occurred = off - self._offset > SLIP_SANK
         elif self.injected and not self.put_back and active == "home":
             if not self.restored:
-                # slip(1.0) restores only the bodies it would change by default (not the
-                # hand's) and forgets the rest: restore body by body, clearing last
-                for body in SLIP_BODIES[1:]:
-                    faults.slip(1.0 + 1e-12, body)
-                faults.slip(1.0, SLIP_BODIES[0])
+                faults.slip(1.0)  # every body the slip scaled, the hand's included
                 self.restored = True
             if float(np.linalg.norm(tool - scene.start_pos)) > AWAY:
                 scene.put_back(world)
