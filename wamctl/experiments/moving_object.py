@@ -33,7 +33,6 @@ teacher, not the learner. The paper does not give its σ.
 
 from __future__ import annotations
 
-import contextlib
 import math
 import tempfile
 from pathlib import Path
@@ -95,29 +94,11 @@ def _cube_goal(scene: Any) -> np.ndarray:
     return np.array([bx, by, float(scene.options["size"]) / 2])
 
 
-@contextlib.contextmanager
-def _rig(scene_options: dict[str, Any] | None, seed: int, attempts: int = 3) -> Any:
-    """An open :class:`SimRig` on ``pick_place``; discovery is retried on a new rig.
-
-    Measured on the loaded 2-core machine: discovery once found the arm pucks 1-6 only (a
-    reply outside the discovery window), so a rig that fails discovery is rebuilt (the
-    simulation is seeded and restarts from nothing: the job's result does not change).
-    """
-    from wamctl.errors import DiscoveryError
+def _rig(scene_options: dict[str, Any] | None, seed: int) -> Any:
+    """A :class:`SimRig` on ``pick_place`` (open it with ``with``)."""
     from wamctl.experiments.rig import SimRig
 
-    for k in range(attempts):
-        rig = SimRig("pick_place", scene_options=scene_options, seed=seed)
-        try:
-            rig.open()  # closes what it opened when it raises
-            break
-        except DiscoveryError:
-            if k + 1 == attempts:
-                raise
-    try:
-        yield rig
-    finally:
-        rig.close()
+    return SimRig("pick_place", scene_options=scene_options, seed=seed)
 
 
 # --------------------------------------------------------------------------- goal learning
