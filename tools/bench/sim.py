@@ -43,7 +43,7 @@ from _common import conditions, target
 from wamctl.bus import Dispatcher, open_bus
 from wamctl.models import config as C
 from wamctl.puck import codec
-from wamctl.puck.ids import ARM_IDS, Group
+from wamctl.puck.ids import ARM_IDS, Group, reply_id
 
 KEYS = [(n, Group.MOTOR_POSITION) for n in ARM_IDS]
 HOME = C.J2MP_WAM7W @ np.asarray(C.HOME_WAM7W) * 4096 / (2 * math.pi)
@@ -148,6 +148,94 @@ def lockstep_in_process(ticks: int, repeats: int, transport: str = "sim") -> dic
         "median": float(np.median(factors)),
         "runs": [round(f, 2) for f in factors],
         "cpu_median": float(np.median(cpu)),
+    }
+
+
+def lockstep_ceiling(ticks: int, repeats: int) -> dict:
+    """What bounds the lockstep factor: the physics alone and the host alone, side by side.
+
+    * physics alone: the emulator's MuJoCo model, from the state of an activated arm holding
+      its pose, stepped two 1 ms steps per 2 ms tick (one ``mj_step(m, d, 2)`` call, as the
+      server's lockstep advance makes it), with no bus, no firmware and no Python per step;
+    * host alone: the same :class:`RawHost` tick (GET P, seven replies through the
+      Dispatcher, two packed torque frames) against a *reply-only peer* on a ``wamsim``
+      channel: a handler that answers GET P to group 4 with seven pre-encoded position frames
+      and ignores everything else (no physics, no firmware, no decoding);
+    * ``ceiling``: ``1 / (1/physics + 1/host)``, the factor with an emulator whose Python
+      costs nothing -- the most the lockstep factor can reach with this model, this driver
+      code and this machine (the two run serially in one thread, as in lockstep).
+
+    Each run measures the two back to back; the medians are returned, in wall time and in
+    the thread's CPU time (``*_cpu_factor``: less sensitive to a loaded VM; compare with
+    ``lockstep_cpu_factor``).
+    """
+    import mujoco
+
+    from sim_bus.direct import DirectBus
+    from sim_bus.server import SimServer
+
+    spec = f"sim:bench-ceiling-{os.getpid()}"
+    with SimServer(spec, lockstep=True, seed=0, hand=True) as server:
+        host = RawHost(spec)
+        try:
+            host.bring_up()
+            with host.d.inline():
+                for _ in range(200):
+                    host.tick()
+            m, d = server.world.model, server.world.data
+            state = mujoco.MjData(m)
+            mujoco.mj_copyData(state, m, d)
+        finally:
+            host.close()
+
+    replies = [
+        (reply_id(n, Group.MOTOR_POSITION), codec.encode_position(codec.wrap_position(int(c))))
+        for n, c in zip(ARM_IDS, HOME, strict=True)
+    ]
+    physics, hosts, physics_cpu, hosts_cpu = [], [], [], []
+    for r in range(repeats):
+        d2 = mujoco.MjData(m)
+        mujoco.mj_copyData(d2, m, state)
+        t0, c0 = time.perf_counter(), time.thread_time()
+        for _ in range(ticks):
+            mujoco.mj_step(m, d2, 2)
+        physics.append(ticks * 0.002 / (time.perf_counter() - t0))
+        physics_cpu.append(ticks * 0.002 / (time.thread_time() - c0))
+
+        channel = f"bench-replyonly-{os.getpid()}-{r}"
+        peer = DirectBus(channel)
+        get_p = bytes(codec.make_get_positions().data)
+        group_wam = codec.make_get_positions().arbitration_id
+
+        def answer(msg, peer=peer, get_p=get_p, group_wam=group_wam):
+            if msg.arbitration_id == group_wam and bytes(msg.data) == get_p:
+                peer.send_frames(replies)
+
+        peer.set_handler(answer)
+        host = RawHost(f"sim:{channel}")
+        try:
+            with host.d.inline():
+                for _ in range(50):
+                    host.tick()
+                t0, c0 = time.perf_counter(), time.thread_time()
+                for _ in range(ticks):
+                    host.tick()
+                hosts.append(ticks * 0.002 / (time.perf_counter() - t0))
+                hosts_cpu.append(ticks * 0.002 / (time.thread_time() - c0))
+        finally:
+            host.close()
+            peer.shutdown()
+    p, h = float(np.median(physics)), float(np.median(hosts))
+    pc, hc = float(np.median(physics_cpu)), float(np.median(hosts_cpu))
+    return {
+        "physics_only_factor": round(p, 2),
+        "host_only_factor": round(h, 2),
+        "ceiling_factor": round(1.0 / (1.0 / p + 1.0 / h), 2),
+        "physics_only_cpu_factor": round(pc, 2),
+        "host_only_cpu_factor": round(hc, 2),
+        "ceiling_cpu_factor": round(1.0 / (1.0 / pc + 1.0 / hc), 2),
+        "physics_runs": [round(x, 2) for x in physics],
+        "host_runs": [round(x, 2) for x in hosts],
     }
 
 
@@ -309,6 +397,7 @@ def main(argv: list[str] | None = None) -> int:
     driver_budget = driver_lockstep(ticks, budget=True)
     two = lockstep_two_processes(ticks)
     cpu = realtime_cpu(seconds)
+    ceiling = lockstep_ceiling(ticks, repeats)
     f = inproc["median"]
     out = {
         "lockstep_realtime_factor": target(f, 20, higher_is_better=True, unit="sim s / wall s"),
@@ -316,6 +405,11 @@ def main(argv: list[str] | None = None) -> int:
         "lockstep_cpu_factor": round(inproc["cpu_median"], 2),
         "lockstep_us_per_tick": round(0.002 / f * 1e6, 1),
         "tick_budget_us": budget,
+        "lockstep_ceiling": ceiling,
+        "lockstep_vs_ceiling_ratio": round(f / ceiling["ceiling_factor"], 3),
+        "lockstep_cpu_vs_ceiling_cpu_ratio": round(
+            inproc["cpu_median"] / ceiling["ceiling_cpu_factor"], 3),
+        "target_reachable_on_this_machine": ceiling["ceiling_factor"] >= 20,
         "lockstep_virtual_bus_factor": round(inproc_virtual["median"], 2),
         "lockstep_virtual_bus_runs": inproc_virtual["runs"],
         "driver_lockstep_factor": round(driver["factor"], 2),
