@@ -117,8 +117,14 @@ class SimRig:
             self.server.start()
             self._bus = open_bus(spec)
             self.dispatcher = Dispatcher(self._bus)
-            self.robot = connect(self.dispatcher, hand=self.has_hand, ft=self.has_ft,
-                                 wake_settle=self.wake_settle)
+            # this thread reads the bus itself while it connects: in lockstep on the
+            # in-process channel every answer is queued before its request's send returns,
+            # and an inline wait takes what is queued even past its deadline, so no reply is
+            # lost to the reader thread going unscheduled on a loaded host (the hand once
+            # missed discovery's 10 ms window that way, at load 13)
+            with self.dispatcher.inline():
+                self.robot = connect(self.dispatcher, hand=self.has_hand, ft=self.has_ft,
+                                     wake_settle=self.wake_settle)
         except BaseException:
             self.close()
             raise
