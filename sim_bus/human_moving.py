@@ -7,24 +7,33 @@ with Gaussian noise redrawn at every activation; each MP's goal is perturbed by
 (:class:`sim_bus.human.VirtualHuman`, inside the physics) and really moves the cube of the
 ``pick_place`` scene:
 
-====== ======================================= ===== ===== ===========================
+====== ======================================= ===== ===== ===============================
 MP     goal (tool position)                    hand  wait  switch
-====== ======================================= ===== ===== ===========================
-initial above A: (ax, ay, zc + 0.175 + 0.12)   -     -     threshold f ~ N(μ, s²)
+====== ======================================= ===== ===== ===============================
+initial above A: (ax, ay, zc + 0.175 + 0.12)   -     -     threshold f ~ N(μ, s²) of the way
 to_A   at A:    (ax, ay, zc + 0.175)           -     -     reached (grasp)
-grasp  hold at A (this demonstration's A)      close closed reached
+grasp  hold at A (this demonstration's A)      close closed closed (fingers stalled, still)
 to_B   at B:    (bx, by, zc + 0.175 - 0.01)    -     -     reached (touch-down, ≤ 10 N)
-release hold at B (this demonstration's B)     open  open  reached
+release hold at B (this demonstration's B)     open  open  threshold f of the fingers' opening
 final  above B: (bx, by, zc + 0.175 + 0.12)    -     -     last (held)
-====== ======================================= ===== ===== ===========================
+====== ======================================= ===== ===== ===============================
 
 The threshold: the human presses the next MP once the tool has covered the fraction ``f``
-of the way from where the MP began to its goal, ``f ~ N(threshold_mean, threshold_std²)``
-clipped to ``threshold_clip`` and redrawn at every activation (the base human draws
-``U(switch_range)``). The grasp-critical MPs (to_A, to_B) and the holds are reached, not
-switched early: a person does not close the hand before it is around the cube. A hold's
-goal is where its demonstration's previous MP aimed (the perturbed A or B): the human holds
-still there while the hand moves; its true goal is the unperturbed A or B.
+of the way from where the MP began to its goal (for ``release``: once the fingers have
+opened the fraction ``f`` of their angle), ``f ~ N(threshold_mean, threshold_std²)`` clipped
+to ``threshold_clip`` and redrawn at every activation (the base human draws
+``U(switch_range)``). The grasp-critical MPs (to_A, to_B) are reached, not switched early: a
+person does not close the hand before it is around the cube. A hold's goal is where its
+demonstration's previous MP aimed (the perturbed A or B): the human holds still there while
+the hand moves; its true goal is the unperturbed A or B. A hold ends when its hand has done
+its part (the next key at once, no still pause after it).
+
+Why the holds switch so (measured in playback, round 2): a switch taught only *after* the
+arm and hand have come to rest puts the classifier's boundary at the equilibrium the
+playback's attractor settles in, and the skill then stays in the hold by chance (release →
+final never came in 1 of 1 seeded trials: the resting "hand open at B" was classed as
+``release``). Lifting the hand as the fingers clear the cube (the paper's threshold switch)
+puts the boundary on the way, where the playback passes through it.
 """
 
 from __future__ import annotations
@@ -148,6 +157,8 @@ class MovingObjectHuman(VirtualHuman):
         self.threshold_mean, self.threshold_std = float(threshold_mean), float(threshold_std)
         self.threshold_clip = (float(lo), float(hi))
         self.thresholds: list[tuple[int, str, float]] = []
+        self._open_from = math.nan
+        self._open_f = math.nan
 
     def _begin_demo(self, t: float) -> None:
         super()._begin_demo(t)  # draws this demonstration's goals, presses start
@@ -159,10 +170,41 @@ class MovingObjectHuman(VirtualHuman):
                 self._goals[names.index(hold)] = g
                 log.goals[hold] = g.copy()
 
+    def _draw(self, k: int) -> float:
+        lo, hi = self.threshold_clip
+        f = float(np.clip(self.rng.normal(self.threshold_mean, self.threshold_std), lo, hi))
+        self.thresholds.append((self.demonstrations_done, self.task.steps[k].name, f))
+        return f
+
     def _enter_step(self, k: int, t: float) -> None:
+        self._open_from = math.nan
+        self._open_f = math.nan
         super()._enter_step(k, t)
         if self._f < 1.0:  # an early-switching MP: the Gaussian threshold replaces U(range)
-            lo, hi = self.threshold_clip
-            f = float(np.clip(self.rng.normal(self.threshold_mean, self.threshold_std), lo, hi))
-            self._f = f
-            self.thresholds.append((self.demonstrations_done, self.task.steps[k].name, f))
+            self._f = self._draw(k)
+        s = self.task.steps[k]
+        if s.name in HOLDS and s.wait == "open":  # the opening hold: a threshold too
+            self._open_f = self._draw(k)
+
+    def _wait_ok(self, t: float, cond: Any) -> bool:
+        k = self._k
+        if not (self.phase == "wait" and cond == "open" and 0 <= k < len(self.task.steps)
+                and self._open_f == self._open_f):
+            return super()._wait_ok(t, cond)
+        a = self.world.finger_inner_angles(out=self._fingers)
+        widest = float(max(a[0], a[1], a[2]))
+        if self._open_from != self._open_from:  # the first tick after the hand key
+            self._open_from = max(widest, 1e-6)
+            return False
+        return 1.0 - widest / self._open_from >= self._open_f
+
+    def _begin_move(self, t: float) -> None:
+        # a hold whose hand has done its part is over: the next MP's key at once (its goal
+        # is where the hand already is; a still pause after it would make the playback's
+        # equilibrium at the hold's goal look like the hold, not like the switch)
+        k = self._k
+        if self.phase == "wait" and self.task.steps[k].name in HOLDS \
+                and k + 1 < len(self.task.steps):
+            self._enter_step(k + 1, t)
+            return
+        super()._begin_move(t)
