@@ -34,9 +34,26 @@ def test_every_demonstration_is_recorded_and_carries_the_cube_to_b(taught):
 
 def test_the_switch_thresholds_are_gaussian_draws_in_their_clip_range(taught):
     f = taught["thresholds"]
-    assert len(f) == 1  # one early-switching MP ("initial") per demonstration
+    assert len(f) == 2  # per demonstration: "initial" (of the way), "release" (of the opening)
     assert all(0.5 <= x <= 0.97 for x in f)
-    assert f[0] not in (0.5, 0.97)  # this seed's draw is inside the clip range
+    assert f[0] not in (0.5, 0.97)  # this seed's draws are inside the clip range
+    assert f[1] not in (0.5, 0.97)
+
+
+def test_the_opening_hold_ends_at_its_threshold_and_the_lift_follows_at_once(taught):
+    from wamctl.record import load_demonstration
+
+    d = load_demonstration(taught["files"][0], every=1)
+    hand = np.asarray(d.channel("hand"))[:, :3]
+    segs = {s.label: s for s in d.segments()}
+    rel, fin = segs["release"], segs["final"]
+    assert fin.start == rel.stop  # the next key at once
+    closed = float(hand[rel.start].max())
+    at_switch = float(hand[rel.stop - 1].max())
+    assert closed > 1.0  # it held the cube
+    # opened the drawn fraction f of the way (hand read at 20 Hz: ~0.12 rad a sample)
+    assert abs((1 - at_switch / closed) - taught["thresholds"][1]) < 0.15
+    assert at_switch > 0.05  # not a still pause with the hand fully open
 
 
 def test_the_holds_aim_at_their_demonstrations_perturbed_goals(taught):
