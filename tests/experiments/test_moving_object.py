@@ -116,9 +116,12 @@ def test_one_reproduction_is_played_and_judged_from_the_world(taught, tmp_path):
     skill, graph = M._train(taught["files"], "all", "global", "svm", 0, tmp_path)
     assert graph["nodes"][:2] == ["initial", "to_A"]
     r = M.trial_job(skill_path=skill, seed=11)
-    assert r["sequence"][:2] == ["initial", "to_A"]
+    # from one demonstration this seed reaches to_B with the cube in the hand (measured:
+    # lifted, carried 49 cm, left 6 cm short of B without the release)
+    assert r["sequence"][:4] == ["initial", "to_A", "grasp", "to_B"]
     assert r["transitions"] == 5
-    assert r["transitions_ok"] >= 1
+    assert r["transitions_ok"] >= 3
+    assert r["lifted"] and r["carried_m"] > 0.3
     assert r["task_ok"] == (r["object_error_m"] <= M.SUCCESS_RADIUS)
 
 

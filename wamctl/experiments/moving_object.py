@@ -24,6 +24,20 @@ Protocol (paper Sec. 5.1, :mod:`sim_bus.human_moving` for the teacher):
   taught one), ``task_success`` = the cube ended within 5 cm of B on the table; the trial
   also says whether the cube was lifted and carried.
 
+What made the reproductions work (round 2, measured by watching failing trials: the active
+MP, the tool and the cube every 0.2 s, the node classifiers' features on the demonstrations):
+
+* the holds ``grasp`` and ``release`` own the tool pose (``moving_object.toml``). The learned
+  ``to_A`` Σ is blind along z (std 10 cm: the early-switched ``initial`` leaves ``to_A`` a
+  large sideways offset, which alone brings its feature near 1), so the skill enters
+  ``grasp`` 3-4.5 cm above A; a hand-only hold then left the arm there (only damped) and the
+  fingers closed on the cube's top edge. Holding the pose, the playback goes on down to A
+  while the fingers close, and the cube is lifted and carried;
+* the teacher's ``release`` switches at a Gaussian threshold of the fingers' opening, and a
+  hold ends when its hand is done (:mod:`sim_bus.human_moving`): a switch taught after the
+  hand had come to rest put the classifier's boundary at the playback's resting state, and
+  the skill stayed in ``release`` with the hand open at B.
+
 Why σ = 0.5, 1, 2 cm (:data:`SIGMAS`): the demonstrations are physical. The cube is 6 cm and
 the BarrettHand's fingers close around it from about 3 cm beyond its faces; a goal at A off
 by ``2σ`` = 4 cm still ends in a grasp, a larger σ makes demonstrations in which the cube is
