@@ -38,6 +38,11 @@ MP, the tool and the cube every 0.2 s, the node classifiers' features on the dem
   hand had come to rest put the classifier's boundary at the playback's resting state, and
   the skill stayed in ``release`` with the hand open at B.
 
+Measured so (``--repetitions 5 --graphs global --classifiers svm,lr --training all --trials 5
+--workers 2``, seed 0): SVM every transition in 5 of 5 trials, the cube at B in 3 (the misses
+4-6 cm: the cube held tilted, a corner on the table, and ``release`` 4 cm before B since the
+learned ``to_B`` Σ is blind along its y path); LR 84 % of transitions, the cube at B in 5.
+
 Why σ = 0.5, 1, 2 cm (:data:`SIGMAS`): the demonstrations are physical. The cube is 6 cm and
 the BarrettHand's fingers close around it from about 3 cm beyond its faces; a goal at A off
 by ``2σ`` = 4 cm still ends in a grasp, a larger σ makes demonstrations in which the cube is
