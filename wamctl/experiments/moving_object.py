@@ -39,9 +39,11 @@ MP, the tool and the cube every 0.2 s, the node classifiers' features on the dem
   the skill stayed in ``release`` with the hand open at B.
 
 Measured so (``--repetitions 5 --graphs global --classifiers svm,lr --training all --trials 5
---workers 2``, seed 0): SVM every transition in 5 of 5 trials, the cube at B in 3 (the misses
-4-6 cm: the cube held tilted, a corner on the table, and ``release`` 4 cm before B since the
-learned ``to_B`` Σ is blind along its y path); LR 84 % of transitions, the cube at B in 5.
+--workers 2``, seed 0): SVM every transition in 5 of 5 trials, the cube at B in 3 (median
+4.2 cm from B); LR 84 % of transitions, the cube at B in 5. What placed the cube wide in the
+diagnostic trials: a cube held tilted (a corner on the table stops ``to_B`` short of its goal
+and the cube turns in the hand) and ``release`` entered 4 cm before B (the learned ``to_B``
+Σ is blind along its y path, std 0.49 m).
 
 Why σ = 0.5, 1, 2 cm (:data:`SIGMAS`): the demonstrations are physical. The cube is 6 cm and
 the BarrettHand's fingers close around it from about 3 cm beyond its faces; a goal at A off
