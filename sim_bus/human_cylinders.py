@@ -56,13 +56,15 @@ HOME = (0.60, 0.0, 0.42)
 #: Palm heights of the approaches [m] (the cylinder lies/stands at the scene's position).
 TOP_Z = 0.20
 POWER_Z = 0.145
-PINCH_Z = 0.185
+PINCH_Z = 0.165
 #: Lift goal height [m].
 LIFT_Z = 0.42
 #: Tool frame above the palm's contact face [m] (measured: blocked at 0.255 on a 16 cm top).
 PALM_DEPTH = 0.09
-#: The gentle push of the top grasp [N].
+#: The gentle push of the top grasp [N], once the tool is this far above where the palm
+#: meets the cylinder's top [m] (above it the person steers with full force).
 TOP_FORCE = 12.0
+GENTLE_ABOVE = 0.03
 #: Wrist angles of the lying grasps (about the tool axis) and the offset that puts the
 #: fingers' closing plane across the cylinder's axis.
 TWIST_A = math.pi / 4
@@ -105,13 +107,17 @@ class CylinderTask(HumanTask):
     ``names`` are the distinct MPs in their first order (what the teach library must list);
     ``leave_if`` maps a step name to ``f(world) -> bool``: the step is left at once when it
     holds (the person feels a slip); a step in ``until_contact`` is reached where the tool
-    stops (< 5 mm/s for 0.3 s, after half its path: the hand rests on the cylinder).
-    ``approach`` is the MP chosen for the cylinder.
+    stops (< 5 mm/s for 0.3 s, after half its path: the hand rests on the cylinder), and
+    is pushed gently (at most :data:`TOP_FORCE`) only once the tool is below
+    ``gentle_below`` [m] (just above the cylinder's top): above it the person steers with
+    full force, so the palm arrives centred over the cylinder. ``approach`` is the MP
+    chosen for the cylinder.
     """
 
     leave_if: tuple[tuple[str, Callable[[Any], bool]], ...] = ()
     until_contact: tuple[str, ...] = ()
     approach: str = ""
+    gentle_below: float = math.inf
 
     @property
     def names(self) -> list[str]:
@@ -155,6 +161,14 @@ class CylinderHuman(VirtualHuman):
         self._slip_now = False
         super()._enter_step(k, t)
 
+    def _begin_move(self, t: float) -> None:
+        super()._begin_move(t)
+        k = self._k
+        if self.task.steps[k].name in self._contact:
+            # lowering onto the cylinder starts at rest over it (a straight line down), not
+            # swinging on from the previous move: the palm lands centred on the top
+            self._plan(t, self._goals[k], self._twists[k], from_here=True, first=True)
+
     def _press(self, t: float, cmd: dict) -> bool:
         if cmd.get("cmd") == "mark":
             cmd = {**cmd, "mp": mp_of(str(cmd["mp"]))}
@@ -169,6 +183,10 @@ class CylinderHuman(VirtualHuman):
             self._logs[-1].timeouts.append(f"{self.task.steps[k].name}:slip")
             self._enter_step(k + 1, t)
             return
+        if self.task.steps[k].name in self._contact:
+            # full force to steer over the cylinder, a gentle push once just above its top
+            gentle = x2 < self.task.gentle_below
+            self._fmax_now = min(self.fmax, TOP_FORCE) if gentle else self.fmax
         if self.task.steps[k].name in self._contact and tau >= 0.5:
             # pushing down onto the cylinder: reached where the hand stops on it
             if self._speed < 0.005:
@@ -187,11 +205,9 @@ def _approach_step(name: str, position: tuple[float, float], length: float, rota
                    noise: float) -> HumanStep:
     x, y = position
     if name == "top":
-        return HumanStep(name, (x, y, TOP_Z), twist=0.0, early=False, noise=noise,
-                         max_force=TOP_FORCE)
+        return HumanStep(name, (x, y, TOP_Z), twist=0.0, early=False, noise=noise)
     if name == "bottom":
-        return HumanStep(name, (x, y, TOP_Z), twist=math.pi / 2, early=False, noise=noise,
-                         max_force=TOP_FORCE)
+        return HumanStep(name, (x, y, TOP_Z), twist=math.pi / 2, early=False, noise=noise)
     z = PINCH_Z if name.startswith("pinch") else POWER_Z
     tw = (TWIST_A if name.endswith("_a") else TWIST_B) + ACROSS
     return HumanStep(name, (x, y, z), twist=tw, early=False, noise=noise)
@@ -239,17 +255,19 @@ def cylinder_task(scene: Any, *, slip: bool = False, goal_noise: float = 0.01,
                          early=False)
         return [a, close, lift]
 
-    home = HumanStep("home", HOME, hand="open", wait="open")
+    home = HumanStep("home", HOME, hand="open", wait="open", early=False, noise=grasp_noise)
     steps = [home, *round_("")]
     leave: list[tuple[str, Callable[[Any], bool]]] = []
     if slip:
         ref: list[float] = []
         leave.append(("lift", lambda w: slipping(w, ref)))
-        steps += [HumanStep("home#2", HOME, hand="open", wait="open"), *round_("#2")]
+        steps += [HumanStep("home#2", HOME, hand="open", wait="open", early=False,
+                            noise=grasp_noise), *round_("#2")]
     contact = tuple(s.name for s in steps if mp_of(s.name) in ("top", "bottom"))
     return CylinderTask(tuple(steps), start=START, demonstrations=1, goal_noise=goal_noise,
                         speed=speed, press_at=0.85, leave_if=tuple(leave), approach=name,
-                        until_contact=contact)
+                        until_contact=contact,
+                        gentle_below=length + 0.005 + PALM_DEPTH + GENTLE_ABOVE)
 
 
 def true_goals(task: CylinderTask) -> dict[str, np.ndarray]:

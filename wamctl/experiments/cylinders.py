@@ -236,7 +236,9 @@ def trial_job(skill_path: str, config: dict[str, Any], slip: bool, seed: int) ->
             slipper.update(float(st.t), active, tool)
             h = scene.lifted(rig.world)
             st_["max_lift"] = max(st_["max_lift"], h)
-            if active == "lift" and h > LIFTED and not (slipper.injected
+            # a lift counts unless the cylinder slipped and was not yet put back (an injected
+            # slip the grasp held -- the cylinder did not sink in the hand -- is a lift)
+            if active == "lift" and h > LIFTED and not (slipper.occurred
                                                         and not slipper.put_back):
                 if st_["since"] != st_["since"]:
                     st_["since"] = float(st.t)

@@ -29,7 +29,7 @@ def rotation_from_vector(v: np.ndarray) -> np.ndarray:
 
 
 class CylinderScene(Scene):
-    """One free cylinder (r 3 cm) with a marked top cap, tracked with noise.
+    """One free cylinder (radius option, default 3 cm) with a marked top cap, tracked with noise.
 
     The object frame ``cylinder`` is at the centre of the main cylinder, z along its axis
     towards the marked cap ("top"). The tracker (:meth:`tracker_pose`) returns that frame
@@ -45,6 +45,8 @@ class CylinderScene(Scene):
         Rotation about the world z axis [rad] (for "lying", the axis direction); None =
         seeded uniform in [-pi/2, pi/2].
     position : (x, y) [m]
+    radius : float [m]
+        The cylinder's radius (the paper does not give it).
     density : float [kg/m³]
     tracker_pos_noise : float [m]
     tracker_rot_noise_deg : float [deg]
@@ -58,7 +60,7 @@ class CylinderScene(Scene):
                       "rolling resistance beyond MuJoCo's; the human re-placing the "
                       "cylinder after a slip.")
     default_options = {"length": 0.16, "pose": "standing", "rotation": 0.0,
-                       "position": (0.6, 0.0), "density": 400.0,
+                       "position": (0.6, 0.0), "radius": 0.03, "density": 400.0,
                        "tracker_pos_noise": 0.01, "tracker_rot_noise_deg": 0.15}
 
     def build(self, spec: mujoco.MjSpec) -> None:
@@ -76,7 +78,10 @@ class CylinderScene(Scene):
         if pose not in POSES:
             raise ConfigurationError(f"cylinder pose must be one of {POSES}, got {pose!r}")
         self.length, self.pose, self.rotation = float(length), pose, float(rot)
-        r, cap = 0.03, 0.005
+        r, cap = float(o["radius"]), 0.005
+        if not 0.01 <= r <= 0.08:
+            raise ConfigurationError(f"cylinder radius must be in [0.01, 0.08] m, got {r}")
+        self.radius = r
         x, y = o["position"]
         cz, sz = math.cos(rot / 2), math.sin(rot / 2)
         q_yaw = np.array([cz, 0, 0, sz])
