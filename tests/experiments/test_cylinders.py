@@ -59,9 +59,9 @@ def test_human_marks_repeated_steps_as_their_mp():
 @pytest.mark.slow
 def test_short_run_lifts_lying_cylinders_with_the_right_grasp(tmp_path):
     """Two demonstrations, one SVM skill, two reproductions: the right grasp chosen for each
-    cylinder, and the 8 cm power grasp lifted and judged right. (The 16 cm pinch grasp is
-    chosen right but its lift is fragile in this physics -- the fingers' reported angles drift
-    -- so this test does not claim it; see the experiment's module notes.)"""
+    cylinder, and both really lifted (ground truth) -- the 8 cm power grasp and the 16 cm
+    pinch grasp, whose palm is low enough that the fingers cage the cylinder even when the
+    skill switches to ``close`` a little above the demonstrated goal."""
     demos = [{"length": 0.08, "pose": "lying", "rotation": -0.6},
              {"length": 0.16, "pose": "lying", "rotation": 0.7}]
     taught = [E.teach_job(i, c, False, 10 + i, str(tmp_path / "rec"))
@@ -73,6 +73,22 @@ def test_short_run_lifts_lying_cylinders_with_the_right_grasp(tmp_path):
               {"length": 0.16, "pose": "lying", "rotation": 0.5}]
     res = [E.trial_job(skill, c, False, 50 + j) for j, c in enumerate(trials)]
     assert [r["approach"] for r in res] == ["power_a", "pinch_b"]
-    assert res[0]["success"], res[0]
-    assert res[0]["transitions_right"] == res[0]["transitions"] == 3, res[0]
-    assert res[1]["sequence"][:4] == ["home", "pinch_b", "close", "lift"], res[1]
+    for r in res:
+        assert r["success"], r
+        assert r["sequence"] == ["home", r["approach"], "close", "lift"], r
+        assert r["transitions_right"] == r["transitions"] == 3, r
+        assert r["max_lift_m"] > E.LIFTED, r
+
+
+def test_a_lift_counts_when_an_injected_slip_did_not_happen():
+    """The judge: a slip injected into a grasp that held (the cylinder never sank in the
+    hand) does not void the lift; one that happened needs the put-back (the retry) first."""
+
+    class _S:
+        injected, occurred, put_back = True, False, False
+
+    assert E._lift_counts(_S())
+    _S.occurred = True
+    assert not E._lift_counts(_S())
+    _S.put_back = True
+    assert E._lift_counts(_S())

@@ -214,6 +214,13 @@ def _judge_transitions(seq: list[str], approach: str, slip: bool) -> tuple[int, 
     return right, total
 
 
+def _lift_counts(slipper: Any) -> bool:
+    """Whether a lift now counts: not while a slip that really happened (the cylinder sank
+    in the hand) waits for its put-back; an injected slip the grasp held (it never sank) is
+    no slip, and its lift counts."""
+    return not (slipper.occurred and not slipper.put_back)
+
+
 def trial_job(skill_path: str, config: dict[str, Any], slip: bool, seed: int) -> dict:
     """Play a skill on one new cylinder; judge from the world."""
     from wamctl.experiments.rig import SimRig
@@ -236,10 +243,7 @@ def trial_job(skill_path: str, config: dict[str, Any], slip: bool, seed: int) ->
             slipper.update(float(st.t), active, tool)
             h = scene.lifted(rig.world)
             st_["max_lift"] = max(st_["max_lift"], h)
-            # a lift counts unless the cylinder slipped and was not yet put back (an injected
-            # slip the grasp held -- the cylinder did not sink in the hand -- is a lift)
-            if active == "lift" and h > LIFTED and not (slipper.occurred
-                                                        and not slipper.put_back):
+            if active == "lift" and h > LIFTED and _lift_counts(slipper):
                 if st_["since"] != st_["since"]:
                     st_["since"] = float(st.t)
                 elif float(st.t) - st_["since"] >= HOLD:
