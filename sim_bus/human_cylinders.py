@@ -18,9 +18,12 @@ MP           tool goal                                    hand     when
 ``lift``     :data:`LIFT`                                  -        last (or until a slip)
 ============ =========================================== ======== =====================
 
-The top grasp's goal is below the top of every standing cylinder's grasp height: the person
-pushes down gently (at most :data:`TOP_FORCE`) and the step is reached where the palm meets
-the cylinder's top (the hand feels it stop) or at the goal (the 8 cm one).
+The top grasp's goal is below the top of every standing cylinder's grasp height: the person,
+having stopped at ``home`` over the cylinder (reached, not left early), lowers the hand
+straight down from rest, pushes gently (at most :data:`TOP_FORCE`) once just above the top,
+and the step is reached where the palm meets the cylinder's top (the hand feels it stop) or
+at the goal (the 8 cm one). (Swinging on from ``home`` at speed, the palm landed 1.6 cm off
+the top's centre; lowered from rest, within 1 mm.)
 
 A slip (the experiment lowers the cylinder's friction while it is lifted) is seen by the
 person as the cylinder sinking in the hand (:func:`slipping`): the lift is left at once, the

@@ -16,7 +16,10 @@ all``: only on all N); each skill plays ``--trials`` reproductions on new cylind
 cylinders for every graph and classifier; each training set its own cylinders, so a short
 learning curve meets every kind; a slip is injected in every other one). A trial succeeds when the
 cylinder ends lifted ≥ :data:`LIFTED` above its start for :data:`HOLD` s with the right grasp
-MP last chosen (ground truth from the world); its transitions are right when each switch goes
+MP last chosen (ground truth from the world; an injected slip that the grasp held -- the
+cylinder never sank :data:`SLIP_SANK` in the hand -- does not void the lift, one that
+happened must first be followed by the return home and the put-back); its transitions are
+right when each switch goes
 to the successor the situation asks for (``home`` → the right grasp, grasp → ``close`` →
 ``lift``, ``lift`` → ``home`` only after a slip); a trial that ends without success counts
 one more wrong transition (the one that was missing).
@@ -27,6 +30,19 @@ after a slip the cylinder, which fell back onto the table, is put back where it 
 person (the scene's ``put_back``) while the arm is at least :data:`AWAY` from it, since the
 grasps' goals are in the base frame and a cylinder that rolled away could not be grasped by
 any of them.
+
+What the physics allows, measured (contacts, forces and poses in the world during failing
+trials): the lying grasps cage the cylinder (fingertips close below its axis, 50-170 N per
+contact), so they lift it reliably once the palm is low enough (the pinch palm 1.5 cm above
+the cylinder: the skill's switch to ``close`` comes 2-4 cm above the demonstrated goal, and
+from 3.5 cm the fingertips met the equator and the lift squeezed the cylinder out), and for
+the same reason the friction fault cannot make them slip (held at 0.02, 0.005 and 0.001 of
+the friction; at 0 the squeezed cylinder shoots out and trips the velocity limit). The top
+and bottom grasps are fingertip grasps on the upper end: with the palm centred on the top
+(< 1 mm) the three fingertips press 100-190 N, fingers 1 and 2 (5 cm apart) slide round the
+3 cm radius and the cylinder is flung out (also with 4 and 4.5 cm radii, the scene's
+``radius`` option), so no upright cylinder is lifted, taught or played, and no slip is
+reached.
 """
 
 from __future__ import annotations
@@ -159,8 +175,32 @@ class _Slipper:
                 self.put_back = True
 
 
+#: Times a job opens its rig again when the hand did not answer discovery (seen once in a
+#: run at load 13 on 2 cores); lockstep makes the retried job's result the same. Counted in
+#: the report (``rig_retries``), not hidden.
+RIG_RETRIES = 2
+
+
+def _with_rig_retry(fn: Any, *args: Any) -> dict:
+    for attempt in range(RIG_RETRIES + 1):
+        try:
+            out = fn(*args)
+        except ConfigurationError as e:
+            if "none answered" not in str(e) or attempt == RIG_RETRIES:
+                raise
+            continue
+        out["rig_retries"] = attempt
+        return out
+    raise AssertionError("unreachable")
+
+
 def teach_job(index: int, config: dict[str, Any], slip: bool, seed: int, rec_dir: str) -> dict:
-    """Teach one demonstration in its own scene; the MCAP path and what the person did."""
+    """Teach one demonstration in its own scene; the MCAP path and what the person did
+    (the rig opened again if the hand missed discovery: ``rig_retries``)."""
+    return _with_rig_retry(_teach, index, config, slip, seed, rec_dir)
+
+
+def _teach(index: int, config: dict[str, Any], slip: bool, seed: int, rec_dir: str) -> dict:
     from wamctl.experiments.rig import SimRig
     from wamctl.mp_library import MPLibraryFile
     from wamctl.simulation import sim_module
@@ -222,7 +262,12 @@ def _lift_counts(slipper: Any) -> bool:
 
 
 def trial_job(skill_path: str, config: dict[str, Any], slip: bool, seed: int) -> dict:
-    """Play a skill on one new cylinder; judge from the world."""
+    """Play a skill on one new cylinder; judge from the world (``rig_retries`` as
+    :func:`teach_job`)."""
+    return _with_rig_retry(_trial, skill_path, config, slip, seed)
+
+
+def _trial(skill_path: str, config: dict[str, Any], slip: bool, seed: int) -> dict:
     from wamctl.experiments.rig import SimRig
     from wamctl.playback.train import load_trained_skill
     from wamctl.simulation import sim_module
@@ -352,6 +397,7 @@ def run(options: ExperimentOptions, pool: Any) -> dict[str, Any]:
               "results": results, "by_training_set": by_set,
               "slips_injected": slips_inj, "slips_occurred": slips_occ,
               "slips_recovered": slips_rec,
+              "rig_retries": sum(r["rig_retries"] for r in [*taught, *res]),
               "demonstrations": [{k: t[k] for k in ("approach", "slip", "slip_injected",
                                                     "slip_occurred", "slips_felt",
                                                     "final_lift_m", "timeouts")}
