@@ -92,29 +92,3 @@ def test_a_lift_counts_when_an_injected_slip_did_not_happen():
     assert not E._lift_counts(_S())
     _S.put_back = True
     assert E._lift_counts(_S())
-
-
-def test_a_job_retries_only_a_missed_hand_discovery_and_counts_it():
-    from wamctl.errors import ConfigurationError
-
-    calls = []
-
-    def flaky(x):
-        calls.append(x)
-        if len(calls) == 1:
-            raise ConfigurationError("an experiment needs the hand; none answered")
-        return {"x": x}
-
-    assert E._with_rig_retry(flaky, 3) == {"x": 3, "rig_retries": 1}
-
-    def broken(x):
-        raise ConfigurationError("cylinder length must be one of (0.08, 0.16, 0.24)")
-
-    with pytest.raises(ConfigurationError, match="length"):
-        E._with_rig_retry(broken, 3)
-
-    def never(x):
-        raise ConfigurationError("an experiment needs the hand; none answered")
-
-    with pytest.raises(ConfigurationError, match="none answered"):
-        E._with_rig_retry(never, 3)

@@ -175,32 +175,8 @@ class _Slipper:
                 self.put_back = True
 
 
-#: Times a job opens its rig again when the hand did not answer discovery (seen once in a
-#: run at load 13 on 2 cores); lockstep makes the retried job's result the same. Counted in
-#: the report (``rig_retries``), not hidden.
-RIG_RETRIES = 2
-
-
-def _with_rig_retry(fn: Any, *args: Any) -> dict:
-    for attempt in range(RIG_RETRIES + 1):
-        try:
-            out = fn(*args)
-        except ConfigurationError as e:
-            if "none answered" not in str(e) or attempt == RIG_RETRIES:
-                raise
-            continue
-        out["rig_retries"] = attempt
-        return out
-    raise AssertionError("unreachable")
-
-
 def teach_job(index: int, config: dict[str, Any], slip: bool, seed: int, rec_dir: str) -> dict:
-    """Teach one demonstration in its own scene; the MCAP path and what the person did
-    (the rig opened again if the hand missed discovery: ``rig_retries``)."""
-    return _with_rig_retry(_teach, index, config, slip, seed, rec_dir)
-
-
-def _teach(index: int, config: dict[str, Any], slip: bool, seed: int, rec_dir: str) -> dict:
+    """Teach one demonstration in its own scene; the MCAP path and what the person did."""
     from wamctl.experiments.rig import SimRig
     from wamctl.mp_library import MPLibraryFile
     from wamctl.simulation import sim_module
@@ -262,12 +238,7 @@ def _lift_counts(slipper: Any) -> bool:
 
 
 def trial_job(skill_path: str, config: dict[str, Any], slip: bool, seed: int) -> dict:
-    """Play a skill on one new cylinder; judge from the world (``rig_retries`` as
-    :func:`teach_job`)."""
-    return _with_rig_retry(_trial, skill_path, config, slip, seed)
-
-
-def _trial(skill_path: str, config: dict[str, Any], slip: bool, seed: int) -> dict:
+    """Play a skill on one new cylinder; judge from the world."""
     from wamctl.experiments.rig import SimRig
     from wamctl.playback.train import load_trained_skill
     from wamctl.simulation import sim_module
@@ -397,7 +368,6 @@ def run(options: ExperimentOptions, pool: Any) -> dict[str, Any]:
               "results": results, "by_training_set": by_set,
               "slips_injected": slips_inj, "slips_occurred": slips_occ,
               "slips_recovered": slips_rec,
-              "rig_retries": sum(r["rig_retries"] for r in [*taught, *res]),
               "demonstrations": [{k: t[k] for k in ("approach", "slip", "slip_injected",
                                                     "slip_occurred", "slips_felt",
                                                     "final_lift_m", "timeouts")}
