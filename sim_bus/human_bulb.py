@@ -43,7 +43,7 @@ import numpy as np
 from sim_bus.human import PALM_DOWN, HumanStep, HumanTask, VirtualHuman
 from wamctl.errors import ConfigurationError
 
-__all__ = ["MP_NAMES", "BulbHuman", "bulb_task", "release_range_for"]
+__all__ = ["MP_NAMES", "BulbHuman", "Dwell", "bulb_task", "release_range_for"]
 
 #: The library's MPs, in teaching order.
 MP_NAMES = ("approach", "close", "unscrew", "open", "rotate_back", "carry", "home")
@@ -67,6 +67,29 @@ CARRY_HEIGHT = 0.33
 #: switch only once the fingers moved (the effect of the next MP), and the reproduction stayed
 #: in unscrew at its goal (measured, SVM and LR).
 HAND_DELAY = 1.2
+#: Seconds the human holds still after marking a step that starts with a motion (unscrew,
+#: rotate_back, carry) before moving: the same lesson as ``HAND_DELAY`` for the step before.
+#: Without it the previous MP's classifier learned to switch only once the next motion had
+#: begun (close -> unscrew: the wrist already turning), and the reproduction stayed in close
+#: with the bulb caged (measured, SVM, global graph).
+MOVE_DELAY = 1.0
+
+
+class Dwell:
+    """A ``HumanStep.wait`` condition: true once ``seconds`` have passed since the step began
+    (a call after a gap of more than 10 ms starts a new activation's clock)."""
+
+    def __init__(self, seconds: float) -> None:
+        self.seconds = float(seconds)
+        self._t0 = 0.0
+        self._last = -math.inf
+
+    def __call__(self, world: Any) -> bool:
+        t = float(world.data.time)
+        if t - self._last > 0.01:
+            self._t0 = t
+        self._last = t
+        return t - self._t0 >= self.seconds
 
 
 def bulb_task(scene: Any, *, demonstrations: int = 1, start=(0.45, 0.0, 0.6),
@@ -74,7 +97,8 @@ def bulb_task(scene: Any, *, demonstrations: int = 1, start=(0.45, 0.0, 0.6),
               twist_noise: float = 0.03, cage_height: float = CAGE_HEIGHT,
               start_twist: float = START_TWIST, turn: float = TURN, lift: float = LIFT,
               lift_force: float = LIFT_FORCE, carry_height: float = CARRY_HEIGHT,
-              speed: float = 0.15, turn_speed: float = 1.2) -> HumanTask:
+              speed: float = 0.15, turn_speed: float = 1.2,
+              move_delay: float = MOVE_DELAY) -> HumanTask:
     """The bulb task on a ``bulb`` scene (its socket and bin positions).
 
     Parameters
@@ -89,6 +113,8 @@ def bulb_task(scene: Any, *, demonstrations: int = 1, start=(0.45, 0.0, 0.6),
         See the module constants.
     speed, turn_speed : float
         Mean tool speed [m/s] and twist rate [rad/s].
+    move_delay : float
+        [s]; see :data:`MOVE_DELAY` (0: move at once).
 
     Returns
     -------
@@ -100,17 +126,22 @@ def bulb_task(scene: Any, *, demonstrations: int = 1, start=(0.45, 0.0, 0.6),
     bx, by = (float(v) for v in scene.options["bin_pos"])
     carry = (bx, by, carry_height)
     down = start_twist - turn
+
+    def dwell():
+        return Dwell(move_delay) if move_delay > 0 else None
+
     steps = (
         HumanStep("approach", cage, twist=start_twist, hand="spread", early=False,
                   noise=grasp_noise),
         HumanStep("close", cage, twist=start_twist, hand="close", wait="closed", early=False,
                   noise=grasp_noise, hand_delay=HAND_DELAY),
         HumanStep("unscrew", cage + np.array([0.0, 0.0, lift]), twist=down, early=False,
-                  noise=0.0, max_force=lift_force),
+                  noise=0.0, max_force=lift_force, wait=dwell()),
         HumanStep("open", cage, twist=down, hand="open", wait="open", early=False,
                   noise=grasp_noise, hand_delay=HAND_DELAY),
-        HumanStep("rotate_back", cage, twist=start_twist, early=False, noise=grasp_noise),
-        HumanStep("carry", carry, twist=0.0, early=False),
+        HumanStep("rotate_back", cage, twist=start_twist, early=False, noise=grasp_noise,
+                  wait=dwell()),
+        HumanStep("carry", carry, twist=0.0, early=False, wait=dwell()),
         HumanStep("home", start, twist=0.0, hand="open", wait="open", early=False,
                   hand_delay=HAND_DELAY),
     )

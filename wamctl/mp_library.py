@@ -27,7 +27,8 @@ Keys of an ``[[mp]]`` table
     MP controls and whose goal is learned.
 ``hand`` (str, optional): the hand command sent when the MP starts, one of :data:`HAND_COMMANDS`.
 ``features`` (str or list of str, optional): observation channels, each one of
-    :data:`CHANNELS` or ``object:<name>`` (a tracked object's pose).
+    :data:`CHANNELS` or ``object:<name>`` (a tracked object's pose); ``channel[i, j]`` takes
+    only those columns (e.g. ``tool_position[2]``: the height alone).
 ``force`` (3 floats, optional): constant force in the tool frame [N]; ``torque`` (3 floats,
     optional): constant torque in the tool frame [N·m].
 ``gain`` (float, optional): the attractor rate [1/s] of this MP in playback.
@@ -52,6 +53,7 @@ The task space ``hand`` is the channel ``hand``.
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
@@ -66,6 +68,7 @@ __all__ = [
     "CHANNEL_WIDTHS",
     "HAND_COMMANDS",
     "SPACES",
+    "feature_selection",
     "LibraryMP",
     "MPLibraryFile",
     "load_library",
@@ -90,6 +93,18 @@ OBJECT_WIDTH = 7
 _MP_KEYS = {"name", "space", "hand", "features", "force", "torque", "gain", "goal_distance",
             "description"}
 _TOP_KEYS = {"name", "description", "version", "mp"}
+
+
+_COLUMNS = re.compile(r"^(?P<ch>[^\[\]]+)\[(?P<cols>[0-9, ]+)\]$")
+
+
+def feature_selection(entry: str) -> tuple[str, tuple[int, ...] | None]:
+    """A ``features`` entry as ``(channel, columns)``: ``"hand"`` -> ``("hand", None)`` (all
+    columns), ``"tool_position[2]"`` -> ``("tool_position", (2,))``."""
+    m = _COLUMNS.match(entry)
+    if m is None:
+        return entry, None
+    return m["ch"].strip(), tuple(int(c) for c in m["cols"].split(",") if c.strip())
 
 
 def channel_width(channel: str) -> int:
@@ -152,7 +167,8 @@ class LibraryMP:
         """The ``learning.MovementPrimitive`` of this MP (task = its spaces' channels)."""
         from learning import MovementPrimitive
 
-        return MovementPrimitive(self.name, task=list(self.spaces), features=list(self.features),
+        return MovementPrimitive(self.name, task=list(self.spaces),
+                                 features=[feature_selection(c) for c in self.features],
                                  frame="base", goal_distance=self.goal_distance,
                                  description=self.description)
 
@@ -200,7 +216,8 @@ class MPLibraryFile:
 
     def channels(self) -> list[str]:
         """Every observation channel any MP uses (task spaces and features), sorted."""
-        out = {s for m in self.mps for s in m.spaces} | {c for m in self.mps for c in m.features}
+        out = {s for m in self.mps for s in m.spaces} | {
+            feature_selection(c)[0] for m in self.mps for c in m.features}
         return sorted(out)
 
     def learning_library(self) -> Any:
@@ -338,7 +355,14 @@ def _mp(entry: Any, source: str, index: int) -> LibraryMP:
                 f"{source}: MP {name!r}: key 'hand': unknown command {hand!r} "
                 f"(one of {list(HAND_COMMANDS)})")
     features = _names(entry.get("features", []), source, name, "features")
-    for c in features:
+    for entry_ in features:
+        c, cols = feature_selection(entry_)
+        if cols is not None and c in CHANNEL_WIDTHS and (
+                not cols or len(set(cols)) != len(cols)
+                or not all(0 <= k < CHANNEL_WIDTHS[c] for k in cols)):
+            raise ConfigurationError(
+                f"{source}: MP {name!r}: key 'features': {entry_!r} must name distinct columns "
+                f"0..{CHANNEL_WIDTHS[c] - 1} of {c!r}")
         if c.startswith(OBJECT_PREFIX):
             if not c[len(OBJECT_PREFIX):]:
                 raise ConfigurationError(
