@@ -67,11 +67,13 @@ CARRY_HEIGHT = 0.33
 #: switch only once the fingers moved (the effect of the next MP), and the reproduction stayed
 #: in unscrew at its goal (measured, SVM and LR).
 HAND_DELAY = 1.2
-#: Seconds the human holds still after marking a step that starts with a motion (unscrew,
-#: rotate_back, carry) before moving: the same lesson as ``HAND_DELAY`` for the step before.
-#: Without it the previous MP's classifier learned to switch only once the next motion had
-#: begun (close -> unscrew: the wrist already turning), and the reproduction stayed in close
-#: with the bulb caged (measured, SVM, global graph).
+#: Seconds the human holds still after marking ``unscrew`` or ``carry`` before moving: the
+#: same lesson as ``HAND_DELAY`` for the step before. Without it the previous MP's classifier
+#: learned to switch only once the next motion had begun (close -> unscrew: the wrist already
+#: turning), and the reproduction stayed in close with the bulb caged (measured, SVM, global
+#: graph). Not for ``rotate_back``: the still start there became the convergence point of its
+#: learned orientation goal (a quaternion 0.07 off the turned-back wrist in one component,
+#: measured), and the open hand alone already tells ``open`` to switch.
 MOVE_DELAY = 1.0
 
 
@@ -139,8 +141,7 @@ def bulb_task(scene: Any, *, demonstrations: int = 1, start=(0.45, 0.0, 0.6),
                   noise=0.0, max_force=lift_force, wait=dwell()),
         HumanStep("open", cage, twist=down, hand="open", wait="open", early=False,
                   noise=grasp_noise, hand_delay=HAND_DELAY),
-        HumanStep("rotate_back", cage, twist=start_twist, early=False, noise=grasp_noise,
-                  wait=dwell()),
+        HumanStep("rotate_back", cage, twist=start_twist, early=False, noise=grasp_noise),
         HumanStep("carry", carry, twist=0.0, early=False, wait=dwell()),
         HumanStep("home", start, twist=0.0, hand="open", wait="open", early=False,
                   hand_delay=HAND_DELAY),

@@ -79,6 +79,13 @@ SCENE = {"grasp_latch": True, "glass_mass": 0.25}
 #: features in [0, 1] -- both chose ``open`` at the loose unscrew's end of a demonstration;
 #: scaled, both choose ``carry`` there and ``open`` at the screwed-in ends (measured offline).
 STANDARDIZE = True
+#: Each MP's goal: the mean of its activations' end points. The paper's estimate (the point
+#: the trajectories converge to, per task dimension) puts a quaternion component of a turn
+#: that passes through the palm-down orientation beyond where every demonstration stopped
+#: (rotate_back: 0.843 for ends at 0.823, measured); at the demonstrations' own end the goal
+#: distance was then 0.14, not 0, and the reproduction that reached the learned goal stood
+#: in rotate_back outside everything its classifier had seen.
+GOAL_METHOD = "mean"
 #: Learn from one tick in EVERY; simulated seconds a reproduction may take.
 EVERY = 5
 PLAY_SECONDS = 75.0
@@ -293,7 +300,8 @@ def _train(files: list[str], sets: list[tuple[int, ...]], graphs, classifiers, s
                 try:
                     skill, rep = train_skill([demos[i] for i in ts], lib, graph=g,
                                              classifier=c, seed=seed, loo=False,
-                                             standardize=STANDARDIZE)
+                                             standardize=STANDARDIZE,
+                                             goal_method=GOAL_METHOD)
                     p = skill_dir / f"bulb_{'-'.join(map(str, ts))}_{g}_{c}.npz"
                     save_trained_skill(skill, p, lib, rep, overwrite=True)
                     out[key] = str(p)

@@ -94,7 +94,8 @@ def _check_channels(demos: list[Any], library: MPLibraryFile) -> None:
 def train_skill(demos: Sequence[Any], library: MPLibraryFile, *, graph: str = "global",
                 classifier: str = "svm", seed: int = 0, loo: bool = True,
                 classifier_params: dict[str, Any] | None = None,
-                standardize: bool = False) -> tuple[Any, dict[str, Any]]:
+                standardize: bool = False,
+                goal_method: str = "paper") -> tuple[Any, dict[str, Any]]:
     """Fit a skill on demonstrations and describe it.
 
     Parameters
@@ -111,6 +112,9 @@ def train_skill(demos: Sequence[Any], library: MPLibraryFile, *, graph: str = "g
         Scale each classifier's inputs (``learning.Skill(standardize=True)``): raw feature
         channels in metres (e.g. ``tool_position``) are otherwise invisible to an RBF kernel
         beside goal-distance features in [0, 1].
+    goal_method : {"paper", "attractor", "mean", "last"}
+        How each MP's goal is learned (``learning.Skill(goal_method=...)``; default the
+        paper's).
 
     Returns
     -------
@@ -137,7 +141,7 @@ def train_skill(demos: Sequence[Any], library: MPLibraryFile, *, graph: str = "g
     def fit(ds: list[Any]) -> Any:
         return Skill(graph=graph, classifier=classifier, classifier_params=classifier_params,
                      sigma_floor=dict(SIGMA_FLOOR), standardize=standardize,
-                     random_state=seed).fit(ds, lib)
+                     goal_method=goal_method, random_state=seed).fit(ds, lib)
 
     skill = fit(demos)
     report: dict[str, Any] = {
