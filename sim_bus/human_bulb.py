@@ -26,7 +26,9 @@ floating arm inside the physics, as in :mod:`sim_bus.human`:
   the lift target with it; the human then goes on to ``carry`` instead of ``open``;
 * ``open``: the hand key ``open``, wait until open;
 * ``rotate_back``: the open hand turns back to ``start_twist`` over the bulb;
-* ``carry``: the closed hand carries the bulb over the bin, low enough that it drops inside.
+* ``carry``: the closed hand carries the bulb over the bin, low enough that it drops inside,
+  the wrist still turned as the last unscrew left it (the library's carry owns the position
+  only).
 
 Every step is *reached* (no early switch): the cage, the turn and the bin need the goal.
 Goals are perturbed per demonstration by ``N(0, σ² I)`` (σ = ``goal_noise``, the cage and
@@ -142,7 +144,7 @@ def bulb_task(scene: Any, *, demonstrations: int = 1, start=(0.45, 0.0, 0.6),
         HumanStep("open", cage, twist=down, hand="open", wait="open", early=False,
                   noise=grasp_noise, hand_delay=HAND_DELAY),
         HumanStep("rotate_back", cage, twist=start_twist, early=False, noise=grasp_noise),
-        HumanStep("carry", carry, twist=0.0, early=False, wait=dwell()),
+        HumanStep("carry", carry, twist=down, early=False, wait=dwell()),
         HumanStep("home", start, twist=0.0, hand="open", wait="open", early=False,
                   hand_delay=HAND_DELAY),
     )
