@@ -68,9 +68,9 @@ __all__ = [
     "CHANNEL_WIDTHS",
     "HAND_COMMANDS",
     "SPACES",
-    "feature_selection",
     "LibraryMP",
     "MPLibraryFile",
+    "feature_selection",
     "load_library",
     "parse_library",
 ]

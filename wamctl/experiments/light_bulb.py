@@ -310,13 +310,23 @@ def _train(files: list[str], sets: list[tuple[int, ...]], graphs, classifiers, s
     return out
 
 
+def _trial_summary(k: int, r: dict[str, Any]) -> dict[str, Any]:
+    """One reproduction in the report: its scene index, verdicts, and every switch as
+    ``"from>to"`` with ``!`` appended where the judge found it wrong."""
+    return {"scene": k, "transitions_ok": r["transitions_ok"], "task_ok": r["task_ok"],
+            "release_turns": round(r["release_turns"], 3), "stuck_in": r["stuck_in"],
+            "switches": [f"{s['from']}>{s['to']}" + ("" if s["ok"] else "!")
+                         for s in r["switches"]]}
+
+
 def _label(ts: tuple[int, ...]) -> str:
     return "+".join(f"demo{i}" for i in ts)
 
 
 def run(options: ExperimentOptions, pool: Any) -> dict[str, Any]:
-    """Teach, train, reproduce, judge; the report (keys of issue 9 item 5 plus ``demos_taught``
-    and per cell ``switch_success``, ``trials_run``)."""
+    """Teach, train, reproduce, judge; the report (keys of issue 9 item 5 plus ``demos_taught``,
+    per cell ``switch_success``, ``trials_run``, and ``by_trial[graph][classifier]``: each
+    reproduction after training on all demonstrations, with its switches)."""
     n_demos = options.demos or DEFAULT_DEMOS
     n_trials = options.trials or DEFAULT_TRIALS
     out_dir = Path(options.out_dir) if options.out_dir is not None else Path(
@@ -364,10 +374,12 @@ def run(options: ExperimentOptions, pool: Any) -> dict[str, Any]:
     every = tuple(range(n_demos))
     results_all = {g: {c: cell_of((every, g, c)) for c in options.classifiers}
                    for g in options.graphs}
+    by_trial = {g: {c: [_trial_summary(k, r) for k, r in enumerate(by_key.get((every, g, c), []))]
+                    for c in options.classifiers} for g in options.graphs}
     by_set = {_label(ts): {g: {c: cell_of((ts, g, c)) for c in options.classifiers}
                            for g in options.graphs} for ts in sets if ts != every}
     return {"experiment": NAME, "seed": options.seed, "demos": n_demos, "trials": n_trials,
-            "results": results_all, "by_training_set": by_set,
+            "results": results_all, "by_training_set": by_set, "by_trial": by_trial,
             "demos_taught": [{k: v for k, v in t.items() if k != "file"} for t in taught],
             "trial_scenes": scenes, "out_dir": str(out_dir),
             "conditions": {"holder_spread_m": HOLDER_SPREAD, "demo_cycles": DEMO_CYCLES,
