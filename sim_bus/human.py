@@ -773,7 +773,16 @@ class VirtualHuman:
             self._logs[-1].t_start = t
             self._enter_step(0, t)
 
+    def next_step(self, current: int, proposed: int) -> int:
+        """The index of the step to enter: a hook for a task whose order depends on the
+        world (e.g. :class:`sim_bus.human_bulb.BulbHuman`: unscrew again until the bulb is
+        loose). ``current`` is the step being left (-1 before the first one, and the last
+        step of the previous demonstration when ``proposed`` is 0: a demonstration begins);
+        ``proposed`` is the next in the task's order. The default keeps the order."""
+        return proposed
+
     def _enter_step(self, k: int, t: float) -> None:
+        k = self.next_step(self._k, k)
         task = self.task
         s = task.steps[k]
         self._k = k

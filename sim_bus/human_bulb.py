@@ -178,19 +178,19 @@ class BulbHuman(VirtualHuman):
         super().__init__(world, task, **kw)
         self.cycles: list[int] = []
 
-    def _begin_demo(self, t: float) -> None:
-        self.cycles.append(0)
-        super()._begin_demo(t)
-
-    def _enter_step(self, k: int, t: float) -> None:
-        prev = self._k
-        if prev == _UNSCREW and k == _OPEN and not self.world.scene.engaged:
+    def next_step(self, current: int, proposed: int) -> int:
+        """Unscrew → carry once the bulb is loose (else open); rotate_back → close; count the
+        unscrews of each demonstration (``proposed == 0``: one begins)."""
+        k = proposed
+        if k == _APPROACH:
+            self.cycles.append(0)
+        elif current == _UNSCREW and k == _OPEN and not self.world.scene.engaged:
             k = _CARRY
-        elif prev == _BACK and k == _CARRY:
+        elif current == _BACK and k == _CARRY:
             k = _CLOSE
         if k == _UNSCREW:
             self.cycles[-1] += 1
-        super()._enter_step(k, t)
+        return k
 
 
 def release_range_for(cycles: tuple[int, int], turn: float = TURN) -> tuple[float, float]:
