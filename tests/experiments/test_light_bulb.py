@@ -60,6 +60,69 @@ def test_bulb_task_matches_the_library_and_ends_at_home():
     assert lib["unscrew"].spaces == ("tool_orientation",)
 
 
+def test_library_features_may_take_columns_of_a_channel():
+    from wamctl.mp_library import parse_library
+
+    text = """
+[[mp]]
+name = "a"
+space = ["tool_position"]
+features = ["tool_position[2]", "hand[0, 1, 2]", "strain"]
+"""
+    lib = parse_library(text)
+    mp = lib["a"].movement_primitive()
+    assert tuple(mp.feature_channels) == (("tool_position", (2,)), ("hand", (0, 1, 2)),
+                                          ("strain", None))
+    assert lib.channels() == ["hand", "strain", "tool_position"]
+    assert lib.to_dict()["mp"][0]["features"][0] == "tool_position[2]"  # round trip as written
+    for bad in ("hand[4]", "hand[1, 1]", "tool_position[]"):
+        with pytest.raises(ConfigurationError):
+            parse_library(text.replace("tool_position[2]", bad))
+
+
+def test_bulb_library_features_leave_out_the_spread_angle_and_the_holder_xy():
+    """Standardized, the constant spread angle and the holder's x, y (1 mm spread over the
+    demonstrations) became many-sigma outliers in a reproduction and flipped close -> unscrew
+    at once; the decisions need the height and the three finger angles."""
+    lib = load_library("wamctl/libraries/light_bulb.toml")
+    assert lib["unscrew"].features == ("tool_position[2]",)
+    assert lib["close"].features == lib["open"].features == ("hand[0, 1, 2]",)
+    assert lib["carry"].spaces == ("tool_position",)  # the wrist stays turned while carrying
+    assert set(lib["close"].spaces) == {"tool_position", "tool_orientation", "hand"}
+
+
+def test_dwell_restarts_its_clock_at_each_activation():
+    from types import SimpleNamespace
+
+    from sim_bus.human_bulb import Dwell
+
+    d = Dwell(1.0)
+    w = SimpleNamespace(data=SimpleNamespace(time=0.0))
+    out = []
+    for t in np.arange(0.0, 1.2, 0.002):
+        w.data.time = float(t)
+        out.append(d(w))
+    assert not out[0] and out[-1] and not out[int(0.9 / 0.002)]
+    w.data.time = 5.0  # a later activation: a new clock
+    assert not d(w)
+
+
+def test_bulb_human_repeats_the_cycle_until_loose_and_counts_unscrews():
+    from sim_bus.human_bulb import BulbHuman
+
+    w = World("bulb", seed=0, scene_options={"release_turns": 1.0, "grasp_latch": True})
+    w.scene.reset(w)
+    h = BulbHuman(w, bulb_task(w.scene), press=lambda cmd: {"ok": True})
+    ix = {n: i for i, n in enumerate(MP_NAMES)}
+    assert h.next_step(-1, ix["approach"]) == ix["approach"] and h.cycles == [0]
+    assert h.next_step(ix["close"], ix["unscrew"]) == ix["unscrew"] and h.cycles == [1]
+    assert h.next_step(ix["unscrew"], ix["open"]) == ix["open"]        # screwed in
+    assert h.next_step(ix["rotate_back"], ix["carry"]) == ix["close"]  # the cycle again
+    w.scene.engaged = False
+    assert h.next_step(ix["unscrew"], ix["open"]) == ix["carry"]       # loose: carry it
+    assert h.next_step(ix["carry"], ix["home"]) == ix["home"]
+
+
 def _hold_arm_at(w, q):
     from wamctl.models import config as C
 
