@@ -182,4 +182,5 @@ def test_one_demonstration_teaches_a_skill_that_runs_the_unscrew_cycle(tmp_path)
     assert taught["bulb_in_bin"] and taught["cycles"] >= 3
     c = rep["results"]["global"]["svm"]
     assert c["trials_run"] == 1 and c["paper"] == pytest.approx(0.976)
-    assert c["switch_success"] >= 0.5  # measured 0.5 (seed 0): the cycle starts right
+    print("SLOWTEST", c, rep["by_trial"]["global"]["svm"])
+    assert c["switch_success"] >= 0.5

@@ -40,10 +40,26 @@ A trial's transitions succeed when every switch is right and the final home is r
 fraction of trials whose transitions all succeed; ``switch_success`` (extra key) the fraction
 of right switches over all trials. ``task_success``: the bulb lies in the bin at the end.
 
-Deviation to know (see :class:`sim_bus.physics.scenes.bulb.BulbScene`, ``grasp_latch``): the
+Deviations to know (see :class:`sim_bus.physics.scenes.bulb.BulbScene`, ``grasp_latch``): the
 cage is a latch -- the fingers' MuJoCo contacts with the round glass do not hold it -- and the
 goals are in the robot's base frame (the library has no object frame), so the holder moves
-by at most ``HOLDER_SPREAD`` (the cage's tolerance), not across the table.
+by at most ``HOLDER_SPREAD`` (the cage's tolerance), not across the table. Goals are the mean
+end points (:data:`GOAL_METHOD`), not the paper's convergence estimate.
+
+What made the reproductions work (each found by watching a failing trial: the world's ground
+truth, the active MP and the classifier's inputs at each switch): the classifiers' inputs are
+standardized, so a feature the demonstrations hold nearly constant becomes a many-sigma
+outlier at the smallest difference -- the spread angle (constant 3.1420, scale 3e-5 rad) and
+the holder's x (1 mm spread) flipped close -> unscrew at the first tick; the library now
+gives the height alone (``tool_position[2]``, what tells a loose bulb) and the three finger
+angles (``hand[0, 1, 2]``). close and open hold the arm's pose (left free, the palm drifted
+and tilted while the fingers moved); the human dwells before unscrew and carry
+(:data:`sim_bus.human_bulb.MOVE_DELAY`: otherwise close's classifier learned to switch only
+once the wrist was already turning); carry owns the position only (the wrist reached home's
+orientation mid-carry, and home's goal distance fell below anything a demonstration's carry
+showed). What still limits it: with ONE demonstration the tool height at the cage has a
+spread of about 1 mm, and a reproduction a few mm lower is again an outlier (the single-
+demonstration skills switch close -> unscrew at once, measured seed 0).
 """
 
 from __future__ import annotations
@@ -262,6 +278,7 @@ def trial_job(skill_path: str, seed: int, socket_pos: list[float],
     """One reproduction of a skill file in a new simulator; the judge's verdict."""
     from sim_bus.human import PALM_DOWN
     from sim_bus.human_bulb import TURN
+    from wamctl.errors import SafetyFault
     from wamctl.experiments.rig import SimRig
     from wamctl.playback.train import load_trained_skill, start_pose
 
@@ -272,8 +289,17 @@ def trial_job(skill_path: str, seed: int, socket_pos: list[float],
         pos = st[0] if st is not None else np.array([0.45, 0.0, 0.6])
         q0 = rig.start_joints(pos, PALM_DOWN)
         judge = _Judge(rig.world, min_turn=0.5 * TURN / (2 * math.pi))
-        played = rig.play(skill, lib, q_start=q0, max_seconds=PLAY_SECONDS, final_hold=1.0,
-                          on_tick=judge, init_hand=True)
+        try:
+            played = rig.play(skill, lib, q_start=q0, max_seconds=PLAY_SECONDS,
+                              final_hold=1.0, on_tick=judge, init_hand=True)
+        except SafetyFault as exc:
+            # the skill drove the arm into a safety fault (e.g. flung it faster than the
+            # velocity limit): a failed trial, named, not a failed experiment
+            r = judge.result()
+            r.update({"transitions_ok": False, "task_ok": False,
+                      "release_turns": release_turns, "sequence": [],
+                      "sim_seconds": None, "error": f"{type(exc).__name__}: {exc}"})
+            return r
         r = judge.result()
         r.update({"task_ok": bulb_in_bin(rig.world), "release_turns": release_turns,
                   "sequence": played.status["sequence"][:40],
@@ -315,6 +341,7 @@ def _trial_summary(k: int, r: dict[str, Any]) -> dict[str, Any]:
     ``"from>to"`` with ``!`` appended where the judge found it wrong."""
     return {"scene": k, "transitions_ok": r["transitions_ok"], "task_ok": r["task_ok"],
             "release_turns": round(r["release_turns"], 3), "stuck_in": r["stuck_in"],
+            "error": r.get("error"),
             "switches": [f"{s['from']}>{s['to']}" + ("" if s["ok"] else "!")
                          for s in r["switches"]]}
 
