@@ -57,7 +57,12 @@ and tilted while the fingers moved); the human dwells before unscrew and carry
 (:data:`sim_bus.human_bulb.MOVE_DELAY`: otherwise close's classifier learned to switch only
 once the wrist was already turning); carry owns the position only (the wrist reached home's
 orientation mid-carry, and home's goal distance fell below anything a demonstration's carry
-showed). What still limits it: with ONE demonstration the tool height at the cage has a
+showed). What still limits it (measured): when the bulb comes loose early in a turn, the
+skill rightly switches unscrew -> carry at once (the hand rises), so its carry starts with
+the wrist near palm down -- home's orientation -- while every demonstration's carry began at
+the full turn (the human finishes the unscrew step's turn even once the bulb is loose);
+home's goal distance is then 0.83 at the carry's first tick and SVM switches to home before
+the bin (seed 0, trial scenes 1 and 3). With ONE demonstration the tool height at the cage has a
 spread of about 1 mm, and a reproduction a few mm lower is again an outlier (the single-
 demonstration skills switch close -> unscrew at once, measured seed 0).
 """
