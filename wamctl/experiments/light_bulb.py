@@ -62,7 +62,8 @@ skill rightly switches unscrew -> carry at once (the hand rises), so its carry s
 the wrist near palm down -- home's orientation -- while every demonstration's carry began at
 the full turn (the human finishes the unscrew step's turn even once the bulb is loose);
 home's goal distance is then 0.83 at the carry's first tick and SVM switches to home before
-the bin (seed 0, trial scenes 1 and 3). With ONE demonstration the tool height at the cage has a
+the bin (seed 0, trial scene 1; scene 3 fails at the same switch, not traced). With ONE
+demonstration the tool height at the cage has a
 spread of about 1 mm, and a reproduction a few mm lower is again an outlier (the single-
 demonstration skills switch close -> unscrew at once, measured seed 0).
 """
