@@ -234,8 +234,8 @@ class BulbScene(Scene):
             if float(a.min()) < LATCH_CLOSE - 0.2:
                 self._armed = True  # opened since the last latch: may cage again
             if self._armed and self._caged(world):
-                # weld the bulb to the palm as a cage holds it: at the depth it is now,
-                # upright, keeping the palm's yaw about the bulb (the weld
+                # weld the bulb to the palm as a cage holds it: on the palm's axis at the
+                # depth it is now, upright, keeping the palm's yaw about the bulb (the weld
                 # then pulls the floating palm upright over the bulb: with the pose as it
                 # was, a palm tilted 0.1 rad while the hand closed stayed tilted and the
                 # unscrew could not reach its learned orientation, measured)
@@ -251,13 +251,7 @@ class BulbScene(Scene):
                 Rb_up = np.array([[cb, -sb, 0.0], [sb, cb, 0.0], [0.0, 0.0, 1.0]])
                 qrel = np.empty(4)
                 mujoco.mju_mat2Quat(qrel, (Rp_up.T @ Rb_up).ravel())
-                # the bulb stays where it is across the palm (the cage holds it off-centre):
-                # welded onto the palm's axis, a bulb 1.75 cm off it yanked the arm over in
-                # one step, faster than the safety module's velocity limit (measured: holder
-                # 1.5 cm from the learned goals, the third close of a reproduction)
-                rb = Rp.T @ (d.xpos[self._bulb] - d.xpos[self._palm])
-                m.eq_data[self._latch, :11] = [0, 0, 0, float(rb[0]), float(rb[1]), depth,
-                                               *qrel, 1.0]
+                m.eq_data[self._latch, :11] = [0, 0, 0, 0.0, 0.0, depth, *qrel, 1.0]
                 d.eq_active[self._latch] = 1
                 self._armed = False
                 self._peak = float(a.mean())
