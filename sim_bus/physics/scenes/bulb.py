@@ -251,6 +251,10 @@ class BulbScene(Scene):
                 Rb_up = np.array([[cb, -sb, 0.0], [sb, cb, 0.0], [0.0, 0.0, 1.0]])
                 qrel = np.empty(4)
                 mujoco.mju_mat2Quat(qrel, (Rp_up.T @ Rb_up).ravel())
+                # (on the axis: a bulb 1.5 cm off it yanks the arm over in one step, which
+                # can trip the velocity limit; welded where it was instead, the off-axis bulb
+                # held the turning wrist back and every reproduction stuck in unscrew or open,
+                # measured -- so the snap stays, and a safety fault fails that trial)
                 m.eq_data[self._latch, :11] = [0, 0, 0, 0.0, 0.0, depth, *qrel, 1.0]
                 d.eq_active[self._latch] = 1
                 self._armed = False
