@@ -40,10 +40,32 @@ A trial's transitions succeed when every switch is right and the final home is r
 fraction of trials whose transitions all succeed; ``switch_success`` (extra key) the fraction
 of right switches over all trials. ``task_success``: the bulb lies in the bin at the end.
 
-Deviation to know (see :class:`sim_bus.physics.scenes.bulb.BulbScene`, ``grasp_latch``): the
+Deviations to know (see :class:`sim_bus.physics.scenes.bulb.BulbScene`, ``grasp_latch``): the
 cage is a latch -- the fingers' MuJoCo contacts with the round glass do not hold it -- and the
 goals are in the robot's base frame (the library has no object frame), so the holder moves
-by at most ``HOLDER_SPREAD`` (the cage's tolerance), not across the table.
+by at most ``HOLDER_SPREAD`` (the cage's tolerance), not across the table. Goals are the mean
+end points (:data:`GOAL_METHOD`), not the paper's convergence estimate.
+
+What made the reproductions work (each found by watching a failing trial: the world's ground
+truth, the active MP and the classifier's inputs at each switch): the classifiers' inputs are
+standardized, so a feature the demonstrations hold nearly constant becomes a many-sigma
+outlier at the smallest difference -- the spread angle (constant 3.1420, scale 3e-5 rad) and
+the holder's x (1 mm spread) flipped close -> unscrew at the first tick; the library now
+gives the height alone (``tool_position[2]``, what tells a loose bulb) and the three finger
+angles (``hand[0, 1, 2]``). close and open hold the arm's pose (left free, the palm drifted
+and tilted while the fingers moved); the human dwells before unscrew and carry
+(:data:`sim_bus.human_bulb.MOVE_DELAY`: otherwise close's classifier learned to switch only
+once the wrist was already turning); carry owns the position only (the wrist reached home's
+orientation mid-carry, and home's goal distance fell below anything a demonstration's carry
+showed). What still limits it (measured): when the bulb comes loose early in a turn, the
+skill rightly switches unscrew -> carry at once (the hand rises), so its carry starts with
+the wrist near palm down -- home's orientation -- while every demonstration's carry began at
+the full turn (the human finishes the unscrew step's turn even once the bulb is loose);
+home's goal distance is then 0.83 at the carry's first tick and SVM switches to home before
+the bin (seed 0, trial scene 1; scene 3 fails at the same switch, not traced). With ONE
+demonstration the tool height at the cage has a
+spread of about 1 mm, and a reproduction a few mm lower is again an outlier (the single-
+demonstration skills switch close -> unscrew at once, measured seed 0).
 """
 
 from __future__ import annotations
@@ -79,6 +101,13 @@ SCENE = {"grasp_latch": True, "glass_mass": 0.25}
 #: features in [0, 1] -- both chose ``open`` at the loose unscrew's end of a demonstration;
 #: scaled, both choose ``carry`` there and ``open`` at the screwed-in ends (measured offline).
 STANDARDIZE = True
+#: Each MP's goal: the mean of its activations' end points. The paper's estimate (the point
+#: the trajectories converge to, per task dimension) puts a quaternion component of a turn
+#: that passes through the palm-down orientation beyond where every demonstration stopped
+#: (rotate_back: 0.843 for ends at 0.823, measured); at the demonstrations' own end the goal
+#: distance was then 0.14, not 0, and the reproduction that reached the learned goal stood
+#: in rotate_back outside everything its classifier had seen.
+GOAL_METHOD = "mean"
 #: Learn from one tick in EVERY; simulated seconds a reproduction may take.
 EVERY = 5
 PLAY_SECONDS = 75.0
@@ -255,6 +284,7 @@ def trial_job(skill_path: str, seed: int, socket_pos: list[float],
     """One reproduction of a skill file in a new simulator; the judge's verdict."""
     from sim_bus.human import PALM_DOWN
     from sim_bus.human_bulb import TURN
+    from wamctl.errors import SafetyFault
     from wamctl.experiments.rig import SimRig
     from wamctl.playback.train import load_trained_skill, start_pose
 
@@ -265,8 +295,17 @@ def trial_job(skill_path: str, seed: int, socket_pos: list[float],
         pos = st[0] if st is not None else np.array([0.45, 0.0, 0.6])
         q0 = rig.start_joints(pos, PALM_DOWN)
         judge = _Judge(rig.world, min_turn=0.5 * TURN / (2 * math.pi))
-        played = rig.play(skill, lib, q_start=q0, max_seconds=PLAY_SECONDS, final_hold=1.0,
-                          on_tick=judge, init_hand=True)
+        try:
+            played = rig.play(skill, lib, q_start=q0, max_seconds=PLAY_SECONDS,
+                              final_hold=1.0, on_tick=judge, init_hand=True)
+        except SafetyFault as exc:
+            # the skill drove the arm into a safety fault (e.g. flung it faster than the
+            # velocity limit): a failed trial, named, not a failed experiment
+            r = judge.result()
+            r.update({"transitions_ok": False, "task_ok": False,
+                      "release_turns": release_turns, "sequence": [],
+                      "sim_seconds": None, "error": f"{type(exc).__name__}: {exc}"})
+            return r
         r = judge.result()
         r.update({"task_ok": bulb_in_bin(rig.world), "release_turns": release_turns,
                   "sequence": played.status["sequence"][:40],
@@ -293,7 +332,8 @@ def _train(files: list[str], sets: list[tuple[int, ...]], graphs, classifiers, s
                 try:
                     skill, rep = train_skill([demos[i] for i in ts], lib, graph=g,
                                              classifier=c, seed=seed, loo=False,
-                                             standardize=STANDARDIZE)
+                                             standardize=STANDARDIZE,
+                                             goal_method=GOAL_METHOD)
                     p = skill_dir / f"bulb_{'-'.join(map(str, ts))}_{g}_{c}.npz"
                     save_trained_skill(skill, p, lib, rep, overwrite=True)
                     out[key] = str(p)
@@ -302,13 +342,24 @@ def _train(files: list[str], sets: list[tuple[int, ...]], graphs, classifiers, s
     return out
 
 
+def _trial_summary(k: int, r: dict[str, Any]) -> dict[str, Any]:
+    """One reproduction in the report: its scene index, verdicts, and every switch as
+    ``"from>to"`` with ``!`` appended where the judge found it wrong."""
+    return {"scene": k, "transitions_ok": r["transitions_ok"], "task_ok": r["task_ok"],
+            "release_turns": round(r["release_turns"], 3), "stuck_in": r["stuck_in"],
+            "error": r.get("error"),
+            "switches": [f"{s['from']}>{s['to']}" + ("" if s["ok"] else "!")
+                         for s in r["switches"]]}
+
+
 def _label(ts: tuple[int, ...]) -> str:
     return "+".join(f"demo{i}" for i in ts)
 
 
 def run(options: ExperimentOptions, pool: Any) -> dict[str, Any]:
-    """Teach, train, reproduce, judge; the report (keys of issue 9 item 5 plus ``demos_taught``
-    and per cell ``switch_success``, ``trials_run``)."""
+    """Teach, train, reproduce, judge; the report (keys of issue 9 item 5 plus ``demos_taught``,
+    per cell ``switch_success``, ``trials_run``, and ``by_trial[graph][classifier]``: each
+    reproduction after training on all demonstrations, with its switches)."""
     n_demos = options.demos or DEFAULT_DEMOS
     n_trials = options.trials or DEFAULT_TRIALS
     out_dir = Path(options.out_dir) if options.out_dir is not None else Path(
@@ -356,10 +407,12 @@ def run(options: ExperimentOptions, pool: Any) -> dict[str, Any]:
     every = tuple(range(n_demos))
     results_all = {g: {c: cell_of((every, g, c)) for c in options.classifiers}
                    for g in options.graphs}
+    by_trial = {g: {c: [_trial_summary(k, r) for k, r in enumerate(by_key.get((every, g, c), []))]
+                    for c in options.classifiers} for g in options.graphs}
     by_set = {_label(ts): {g: {c: cell_of((ts, g, c)) for c in options.classifiers}
                            for g in options.graphs} for ts in sets if ts != every}
     return {"experiment": NAME, "seed": options.seed, "demos": n_demos, "trials": n_trials,
-            "results": results_all, "by_training_set": by_set,
+            "results": results_all, "by_training_set": by_set, "by_trial": by_trial,
             "demos_taught": [{k: v for k, v in t.items() if k != "file"} for t in taught],
             "trial_scenes": scenes, "out_dir": str(out_dir),
             "conditions": {"holder_spread_m": HOLDER_SPREAD, "demo_cycles": DEMO_CYCLES,
