@@ -81,11 +81,19 @@ MODULES: dict[str, tuple[list[str], list[str]]] = {
     ),
     "blocks": (
         ["wamctl/control/blocks.py"],
-        ["tests/unit/test_control_blocks.py", "tests/unit/test_control_blocks_contract.py"],
+        [
+            "tests/unit/test_control_blocks.py",
+            "tests/unit/test_control_blocks_contract.py",
+            "tests/unit/test_control_blocks_by_hand.py",
+        ],
     ),
     "loop": (
         ["wamctl/control/loop.py"],
-        ["tests/unit/test_control_loop.py", "tests/unit/test_control_loop_contract.py"],
+        [
+            "tests/unit/test_control_loop.py",
+            "tests/unit/test_control_loop_contract.py",
+            "tests/unit/test_control_loop_by_hand.py",
+        ],
     ),
     "low_level": (
         ["wamctl/robot/low_level.py"],
