@@ -278,7 +278,7 @@ def test_on_stop_idle_uses_the_robots_idle_arm():
     failing = Idler(fail=OSError("bus gone"))
     r = ManualRunner(failing, [])
     r.step()
-    with pytest.raises(OSError, match="^bus gone$"):
+    with pytest.raises(OSError, match=r"^bus gone$"):
         r.stop()
     assert r.stopped_safely is False
 
@@ -422,7 +422,7 @@ def test_the_inline_reader_is_taken_only_when_asked_and_released():
 def test_errors_before_the_first_tick_are_raised_by_join():
     bot = Bot()
     bot.dispatcher = Inline(fail_enter=OSError("socket closed"))
-    with pytest.raises(OSError, match="^socket closed$"):
+    with pytest.raises(OSError, match=r"^socket closed$"):
         LoopRunner(bot, [], Script()).run(ticks=2, timeout=30)
 
     class NoThread(Script):
@@ -431,6 +431,6 @@ def test_errors_before_the_first_tick_are_raised_by_join():
 
     bot = Bot()
     bot.dispatcher = Inline()
-    with pytest.raises(PermissionError, match="^no RT for you$"):
+    with pytest.raises(PermissionError, match=r"^no RT for you$"):
         LoopRunner(bot, [], NoThread()).run(ticks=2, timeout=30)
     assert bot.dispatcher.exited == [(None, None, None)] and bot.commands == []
