@@ -97,7 +97,11 @@ MODULES: dict[str, tuple[list[str], list[str]]] = {
     ),
     "low_level": (
         ["wamctl/robot/low_level.py"],
-        ["tests/unit/test_devices.py", "tests/unit/test_low_level.py"],
+        [
+            "tests/unit/test_devices.py",
+            "tests/unit/test_low_level.py",
+            "tests/unit/test_low_level_scripted.py",
+        ],
     ),
     "safety": (
         ["wamctl/devices/safety.py"],
