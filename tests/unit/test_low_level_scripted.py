@@ -237,7 +237,8 @@ def test_six_byte_replies_give_the_motor_count():
 
 def test_frames_of_the_wrong_shape_are_counted_as_garbage_one_each():
     d, wam = make()
-    d.replies = all_positions(COUNTS) + [
+    d.replies = [
+        *all_positions(COUNTS),
         raw(0x400 | 2 << 5 | 3, [0x80, 0, 1, 2]),  # DLC 4 on a position key
         raw(0x400 | 3 << 5 | 3, [0x80, 0, 1, 2, 3, 4, 5]),  # DLC 7
         raw(SAFETY_REPLY, [0x88]),  # a MODE reply of one byte
