@@ -130,8 +130,11 @@ class FuzzBus(can.BusABC):
         super().shutdown()
 
 
-def fuzz_tick(frames: int, seed: int = 0) -> dict:
+def fuzz_tick(frames: int, seed: int = 0, *, drop: float = 0.01) -> dict:
     """Feed about ``frames`` frames through LowLevelWam.update; return counts.
+
+    ``drop`` is the probability that a reply is lost (a busy machine whose 0.2 ms reply
+    window closes early looks the same to the tick: replies missing for several ticks).
 
     Raises
     ------
@@ -144,7 +147,7 @@ def fuzz_tick(frames: int, seed: int = 0) -> dict:
     from wamctl.robot import ArmTransmission, LowLevelWam, default_j2mp
 
     rng = np.random.default_rng(seed)
-    bus = FuzzBus(rng)
+    bus = FuzzBus(rng, drop=drop)
     d = Dispatcher(bus, poll=0.01)
     errors: collections.Counter[str] = collections.Counter()
     ticks = 0
@@ -153,7 +156,13 @@ def fuzz_tick(frames: int, seed: int = 0) -> dict:
         safety = SafetyModule(Puck(d, SAFETY, role=2, status=2, version=150))
         wam = LowLevelWam(d, [Puck(d, i) for i in ARM], tr, safety=safety, poll_safety=True)
         ig = wam.integrity
-        prev = None
+        # The jump bound, recomputed here per motor: a count may differ from the motor's last
+        # accepted count by what the motor can turn in the time since that acceptance (not
+        # since the previous tick: a motor whose replies were lost or rejected for k ticks
+        # may have moved k ticks' worth meanwhile), plus the quantisation margin.
+        acc = np.zeros(7)
+        acc_t = np.zeros(7)
+        have = np.zeros(7, dtype=bool)
         t = 0.0
         with d.inline():
             while bus.fed < frames:
@@ -163,7 +172,7 @@ def fuzz_tick(frames: int, seed: int = 0) -> dict:
                 except SensorFault as exc:
                     errors[f"SensorFault:{exc.code}"] += 1
                     ig.reset_reference()  # as after a position step: start over
-                    prev = None
+                    have[:] = False
                     continue
                 except WamError as exc:  # typed: counted
                     errors[type(exc).__name__] += 1
@@ -172,11 +181,19 @@ def fuzz_tick(frames: int, seed: int = 0) -> dict:
                     raise AssertionError(f"untyped {type(exc).__name__} from a tick: {exc}") from exc
                 ticks += 1
                 assert np.isfinite(r.q).all()
-                if prev is not None:
-                    step = np.abs(r.counts - prev)
-                    ok = r.missing | (step <= ig.count_speed * 0.002 * 2 + ig.count_margin + 1)
-                    assert ok.all(), f"a jump of {step.max():.0f} counts reached the reading"
-                prev = r.counts.copy()
+                fresh = ~r.missing & ~r.rejected
+                step = np.abs(r.counts - acc)
+                bound = ig.count_speed * (t - acc_t) + ig.count_margin + 1
+                bad = fresh & have & (step > bound)
+                if bad.any():
+                    i = int(np.flatnonzero(bad)[0])
+                    raise AssertionError(
+                        f"a jump of {step[i]:.0f} counts on motor {i + 1} reached the reading, "
+                        f"{t - acc_t[i]:.3f} s after its last accepted count "
+                        f"(bound {bound[i]:.0f})")
+                acc[fresh] = r.counts[fresh]
+                acc_t[fresh] = t
+                have |= fresh
                 if r.safety_mode is not None:
                     assert r.safety_mode in (0, 1, 2)
                 wam.command_torques(np.zeros(7))

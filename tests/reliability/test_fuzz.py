@@ -28,6 +28,18 @@ def test_1e5_frames_through_the_tick_give_only_typed_errors():
     assert out["ticks"] > 5_000
 
 
+def test_replies_lost_for_several_ticks_keep_the_jump_bound():
+    # A busy machine closes the 0.2 ms reply window early: replies go missing for several
+    # ticks in a row, which the bus's drop rate reproduces without timing. A motor then may
+    # have moved several ticks' worth, and the harness checks each accepted count against the
+    # motor's last accepted one and the time since (a check of two ticks' motion against the
+    # previous reading fails here on 6 ticks with seed 1: that was the harness, not the driver).
+    out = fuzz.fuzz_tick(100_000, seed=1, drop=0.3)
+    ig = out["integrity"]
+    assert ig["written_off"] > 1_000 and ig["rejected"] > 0  # gaps happened, garbage was refused
+    assert set(out["typed_errors"]) <= {"SensorFault:jump"}
+
+
 def test_1e5_random_byte_strings_into_the_decoders():
     out = fuzz.fuzz_decode(100_000, seed=2)
     assert out["protocol_errors"] > 50_000  # most random strings are refused, typed
