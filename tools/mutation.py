@@ -109,7 +109,11 @@ MODULES: dict[str, tuple[list[str], list[str]]] = {
     ),
     "fw_motor": (
         ["sim_bus/firmware/motor.py"],
-        ["tests/emu/test_fw_motor.py", "tests/emu/test_ground_truth_hold.py"],
+        [
+            "tests/emu/test_fw_motor.py",
+            "tests/emu/test_fw_motor_by_hand.py",
+            "tests/emu/test_ground_truth_hold.py",
+        ],
     ),
     "fw_safety": (
         ["sim_bus/firmware/safety.py"],
