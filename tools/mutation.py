@@ -117,7 +117,10 @@ MODULES: dict[str, tuple[list[str], list[str]]] = {
     ),
     "fw_safety": (
         ["sim_bus/firmware/safety.py"],
-        ["tests/emu/test_peer_safety.py", "tests/emu/test_fw_safety.py"],
+        # the firmware on its own: the peer tests reach it through the server with wake
+        # delays (seconds per mutant), and their remote variants run a subprocess that
+        # imports the installed tree, not mutmut's copy
+        ["tests/emu/test_fw_safety.py"],
     ),
 }
 
