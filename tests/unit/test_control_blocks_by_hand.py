@@ -86,10 +86,11 @@ class NoData:
 
     def tool_pose(self, q):
         self.calls += 1
-        return Cartesian.tool_pose(Cartesian(), q, None)
+        return Cartesian.tool_pose(Cartesian(), np.asarray(q, dtype=float), None)
 
     def jacobian(self, q):
         self.calls += 1
+        np.asarray(q, dtype=float)  # a configuration, not None
         return Cartesian.jacobian(Cartesian(), q, None)
 
 
@@ -224,10 +225,12 @@ def test_attractor_speed_limits_are_exact_and_separate():
     # position error 1 m along x: v* = 2 m/s, limited to 0.3; τ = D v* = 150 · 0.3
     p = TaskSpaceAttractor(m, position=[1.0, 0.0, 0.0], orientation=Rx(0.2), joint_limits=WIDE,
                            gravity=False)
-    tau = p.update(state([0.0, 0.0, 0.0, 0.0]))
-    assert tau[0] == pytest.approx(150 * 0.3)
-    assert tau[3] == pytest.approx(3.0 * 2.0 * 0.2)  # angular 0.4 rad/s: inside its limit
-    assert p.position_error == pytest.approx(1.0) and p.orientation_error == pytest.approx(0.2)
+    for _ in range(2):  # the second update too: nothing of the first leaks into the errors
+        tau = p.update(state([0.0, 0.0, 0.0, 0.0]))
+        assert tau[0] == pytest.approx(150 * 0.3)
+        assert tau[3] == pytest.approx(3.0 * 2.0 * 0.2)  # angular 0.4 rad/s: inside its limit
+        assert p.position_error == pytest.approx(1.0)
+        assert p.orientation_error == pytest.approx(0.2)
     # orientation error 1 rad about x: ω* = 2 rad/s, limited to 1; position stays unlimited
     p = TaskSpaceAttractor(m, position=[0.01, 0.0, 0.0], orientation=Rx(1.0), joint_limits=WIDE,
                            gravity=False)
