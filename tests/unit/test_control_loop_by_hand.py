@@ -434,3 +434,48 @@ def test_errors_before_the_first_tick_are_raised_by_join():
     with pytest.raises(PermissionError, match=r"^no RT for you$"):
         LoopRunner(bot, [], NoThread()).run(ticks=2, timeout=30)
     assert bot.dispatcher.exited == [(None, None, None)] and bot.commands == []
+
+
+def test_a_skipped_stretch_shows_in_the_wake_intervals():
+    clock = Script(skip_at=1)
+    runner = LoopRunner(Bot(), [Recorder()], clock, period=0.5,
+                        watchdog=Watchdog(max_late=10**9, max_missed=10**9))
+    runner.run(ticks=3, timeout=30)
+    assert runner.stats.interval[:3] == pytest.approx([0.5, 1.5, 0.5])  # 2 release points skipped
+
+
+def test_missing_replies_reach_the_state():
+    bot = Bot()
+    bot.reading.n_missing = 2
+    r = ManualRunner(bot, [Recorder()], watchdog=Watchdog(max_late=10**9, max_missed=10**9))
+    r.step()
+    assert r.state.n_missing == 2
+
+
+def test_a_reading_without_mode_or_velocity_attributes():
+    class Bare:
+        def __init__(self):
+            self.q = np.zeros(2)
+            self.n_missing = 0
+
+    bot = Bot(poll=None)
+    bot.update = lambda timeout: Bare()
+    rec = Recorder()
+    r = ManualRunner(bot, [rec])
+    r.step(2)
+    assert r.state.armed and r.state.safety_mode is None and rec.seen[-1][4].tolist() == [0.0, 0.0]
+
+
+def test_loop_runner_checks_its_period_and_has_a_state_and_clock_before_running():
+    with pytest.raises(ConfigurationError, match=r"^control period must be positive, got 0\.0$"):
+        LoopRunner(Bot(), [], period=0.0)
+    from wamctl.control import RealTimeClock
+
+    runner = LoopRunner(Bot(), [])
+    assert isinstance(runner.clock, RealTimeClock) and runner.state.tick == 0
+
+
+def test_an_error_of_the_clean_stop_is_raised_by_join():
+    bot = Idler(fail=OSError("idle failed"))
+    with pytest.raises(OSError, match=r"^idle failed$"):
+        LoopRunner(bot, [], Script()).run(ticks=2, timeout=30)
