@@ -219,7 +219,10 @@ def status() -> dict:
              36: "timeout", -24: "timeout", 24: "timeout", 152: "timeout", 255: "timeout",
              None: "pending"}
     for meta in sorted((ROOT / "mutants").rglob("*.py.meta")):
-        data = json.loads(meta.read_text())
+        try:
+            data = json.loads(meta.read_text())
+        except (json.JSONDecodeError, OSError):  # being written by the run right now
+            continue
         counts: dict[str, int] = {}
         for code in data.get("exit_code_by_key", {}).values():
             key = codes.get(code, "other")
