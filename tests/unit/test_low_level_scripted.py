@@ -14,7 +14,13 @@ import can
 import numpy as np
 import pytest
 
-from wamctl.errors import BusOffError, ConfigurationError, ControlError, ProtocolError
+from wamctl.errors import (
+    BusOffError,
+    ConfigurationError,
+    ControlError,
+    ProtocolError,
+    SafetyFault,
+)
 from wamctl.robot import ArmTransmission, LowLevelWam, default_j2mp
 from wamctl.robot.integrity import ReadingIntegrity
 from wamctl.robot.low_level import JointReading, StopReport
@@ -93,6 +99,9 @@ class ScriptedDispatcher:
             if self.bus.fail is not None:
                 raise self.bus.fail
             self.bus.sent.append(msg)
+            self.bus.timeouts.append(timeout)
+
+        self.bus.timeouts = []
 
         self.bus.send = bus_send
 
@@ -121,14 +130,34 @@ class Safety:
     id = 10
 
     def __init__(self, with_hook=True):
+        self.calls = []
         if with_hook:
             self.hooks = []
             self.on_position_step = self.hooks.append
 
+    def fault(self, mode):
+        self.calls.append(("fault", mode))
+        from wamctl.errors import SafetyFault
+
+        return SafetyFault(f"mode {mode}", code="idle")
+
+    def ignore_next_velocity_fault(self):
+        self.calls.append(("ignore",))
+
+    def set_zeroed(self):
+        self.calls.append(("zeroed",))
+
 
 class Pk:
-    def __init__(self, pid):
+    def __init__(self, pid, log=None):
         self.id = pid
+        self.log = log if log is not None else []
+
+    def set(self, name, value):
+        self.log.append((self.id, name, value))
+
+    def sync(self):
+        self.log.append((self.id, "sync"))
 
 
 def make(poll=True, safety=True, **kw):
@@ -261,10 +290,10 @@ def test_a_six_byte_mode_reply_is_taken():
 def test_mode_values_outside_0_to_2_are_garbage():
     for value, want in ((0, 0), (1, 1), (2, 2), (3, None)):
         d, wam = make()
-        d.replies = [*all_positions(COUNTS), mode_reply(value)]
+        d.replies = [*all_positions(COUNTS), raw(0x400 | 1 << 5 | 3, [0x80]), mode_reply(value)]
         r = wam.update(0.01)
         assert r.safety_mode == want
-        assert wam.integrity.stats.garbage == (1 if want is None else 0)
+        assert wam.integrity.stats.garbage == (2 if want is None else 1)
         assert r.counts.tolist() == COUNTS  # the MODE slot comes last: positions are all in
 
 
@@ -346,7 +375,10 @@ def test_the_stuck_check_runs_only_while_the_torques_act():
     wam.update(0.01)
     d.replies = all_positions(COUNTS)  # MODE lost: neither
     wam.update(0.01)
-    assert [c[0] for c in calls] == ["check", "pause"]
+    # the lost MODE reply is owed: the next tick takes the second MODE frame as its own
+    d.replies = [*all_positions([c + 1 for c in COUNTS]), mode_reply(1), mode_reply(1)]
+    wam.update(0.01)
+    assert [c[0] for c in calls] == ["check", "pause", "pause"]
     prev, counts, accepted, torque, q = calls[0][1]
     assert prev.tolist() == [0] * 7 and counts.tolist() == COUNTS
     assert accepted.tolist() == [True] * 7 and torque.tolist() == [0] * 7
@@ -438,6 +470,7 @@ def test_safe_stop_while_bus_off_and_after_a_failed_frame():
     rep = wam.safe_stop()
     assert rep.sent  # the transport took every frame directly
     assert [m.arbitration_id for m in d.bus.sent] == [0x401, 0x402, 0x404, 0x00A]
+    assert d.bus.timeouts == [0.05] * 4
     d.bus.fail = OSError("down")
     rep = wam.safe_stop()
     assert not rep.sent
@@ -447,7 +480,7 @@ def test_safe_stop_while_bus_off_and_after_a_failed_frame():
         "arm MODE IDLE not sent: bus-off (OSError: down)",
         "safety MODE IDLE not sent: bus-off (OSError: down)"]
     d, wam = make()
-    fails = iter([None, ProtocolError("x")])
+    fails = iter([ProtocolError("x")])
 
     def send_once(msg, timeout=0.1):
         e = next(fails, None)
@@ -486,3 +519,103 @@ def test_within_limits_with_a_margin_and_the_last_reading():
     bare, nolim = make(poll=False)
     out = nolim.within_limits()
     assert out.dtype == bool and out.tolist() == [True] * 7
+
+
+def test_check_safety_raises_the_modules_fault_once_armed():
+    d, wam = make()
+    wam.check_safety()  # no MODE read yet: nothing to judge
+    d.replies = [*all_positions(COUNTS), mode_reply(2)]
+    wam.check_safety(wam.update(0.01))
+    assert wam.armed
+    d.replies = [*all_positions(COUNTS), mode_reply(1)]
+    wam.update(0.01)
+    with pytest.raises(SafetyFault, match=r"^mode 1$"):
+        wam.check_safety()  # the last reading by default
+    assert wam.armed is False and wam.safety.calls[-1] == ("fault", 1)
+    other = JointReading(7)
+    other.safety_mode = 2
+    wam.check_safety(other)  # a given reading is judged, not the last one
+    d.replies = [*all_positions(COUNTS), mode_reply(2)]
+    wam.update(0.01)
+    wam.rearm()
+    assert wam.armed is False
+
+
+def test_define_position_sets_counts_in_idle_and_tells_the_safety_module():
+    log = []
+    d = ScriptedDispatcher()
+    tr = ArmTransmission(default_j2mp("wam7w"), [4096] * 7, IPNM)
+    wam = LowLevelWam(d, [Pk(i, log) for i in range(1, 8)], tr, safety=Safety())
+    q = [0.0, -2.0, 0.0, 3.13, 0.0, 0.0, 0.0]
+    counts = wam.define_position(np.array(q).reshape(1, 7))
+    assert counts.dtype == np.int64 and counts.tolist() == [0, -36833, 36832, -36728, 0, 0, 0]
+    assert [(m.arbitration_id, bytes(m.data).hex()) for m in d.sent] == [(0x404, "880000000000")]
+    sets = [e for e in log if len(e) == 3]
+    assert sets == [(i + 1, "P", c) for i, c in enumerate(counts.tolist())]
+    assert wam.safety.calls == [("ignore",), ("zeroed",)]
+    with pytest.raises(ControlError, match=r"^cannot define a non-finite position array\(\[nan,"):
+        wam.define_position([np.nan] * 7)
+    with pytest.raises(ConfigurationError, match=r"^position \[1000\.    0\.    0\.    0\.    0\.    0\.    0\.\] is outside the 22-bit count range$"):
+        wam.define_position([1000.0, 0, 0, 0, 0, 0, 0])
+    lim = codec_limit_joint(tr)
+    wam.define_position([lim, 0, 0, 0, 0, 0, 0])  # exactly at the limit is allowed
+
+
+def codec_limit_joint(tr):
+    """A joint-1 angle whose count is exactly the 22-bit maximum."""
+    from wamctl.puck import codec
+
+    c = np.zeros(7)
+    c[0] = codec.POSITION_MAX
+    return float(tr.counts_to_joint(c)[0])
+
+
+def test_home_of_any_shape_becomes_a_vector():
+    d, wam = make(home=[[0, -2, 0, 3, 0, 0, 0]])
+    assert wam.home.shape == (7,)
+
+
+def test_non_finite_torques_of_either_sign_are_refused_and_puck_units_saturate():
+    d, wam = make()
+    for bad in (np.inf, -np.inf):
+        with pytest.raises(ControlError, match=r"^joint torques are not finite"):
+            wam.command_torques(np.array([bad, 0, 0, 0, 0, 0, 0]))
+    assert d.sent == []
+    seen = []
+    for tau in (1000.0, -1000.0):  # far beyond ±8191 puck units either way
+        wam.command_torques(np.array([0, 0, 0, 0, 0, 0, tau]))
+        seen.append(wam.last_puck_torques[6])
+    assert sorted(seen) == [-8191.0, 8191.0]
+
+
+def test_stop_timeouts_default_to_50_ms():
+    d, wam = make()
+    wam.safe_stop()
+    wam.idle_arm()
+    assert [r[2] for r in d.requests] == [0.05, 0.05]
+
+
+def test_a_late_horizon_writes_off_old_debts():
+    d = ScriptedDispatcher()
+    tr = ArmTransmission(default_j2mp("wam7w"), [4096] * 7, IPNM)
+    ig = ReadingIntegrity(tr, late_horizon=0.0, slots=8)
+    wam = LowLevelWam(d, [Pk(i) for i in range(1, 8)], tr, safety=Safety(), integrity=ig)
+    d.replies = [m for m in all_positions(COUNTS) if key_of(m)[0] != 7]
+    wam.update(0.01)
+    assert ig.owed_counts()[6] == 1
+    d.replies = all_positions(COUNTS)
+    wam.update(0.01)  # the debt is older than the horizon: written off, not asked for
+    assert d.needed[(7, 3)] == 1 and ig.stats.written_off >= 1
+
+
+def test_a_debt_tick_reads_every_slot_after_one_without_its_reply():
+    d, wam = make(poll=False)
+    d.replies = [m for m in all_positions(COUNTS) if key_of(m)[0] != 7]
+    wam.update(0.01)
+    d.replies = [m for m in all_positions([c + 2 for c in COUNTS], ts=1.0)
+                 if key_of(m)[0] not in (1, 7)]
+    d.replies.append(pos(7, 702, ts=0.5))  # the late one, before this tick's own
+    d.replies.append(pos(7, 703, ts=1.5))
+    r = wam.update(0.01)
+    assert r.missing.tolist() == [True] + [False] * 6
+    assert r.counts[1:6].tolist() == [c + 2 for c in COUNTS[1:6]] and r.counts[6] == 703
