@@ -258,3 +258,12 @@ def test_a_secondary_encoder_goes_into_a_six_byte_reply():
     puck.on_set(STAT, 2)
     (_, data), = puck.on_get(P)
     assert len(data) == 6 and data[3:] == bytes([0x80, 0x04, 0xD2])  # 1234 = 0x4D2
+
+
+def test_factory_values_the_spec_gives():
+    # spec §3.2: OTEMP "over-temperature limit (default 60)"; TACTID -2: no tactile array
+    # (libbarrett then disables tactile sensing); the arm pucks' groups (spec §2.2 layout)
+    for pid in range(1, 8):
+        d = arm_defaults(pid)
+        assert (d["OTEMP"], d["TACTID"]) == (60, -2)
+        assert (d["GRPA"], d["GRPB"], d["GRPC"]) == (0, 1 if pid <= 4 else 2, 4)
