@@ -267,3 +267,15 @@ def test_factory_values_the_spec_gives():
         d = arm_defaults(pid)
         assert (d["OTEMP"], d["TACTID"]) == (60, -2)
         assert (d["GRPA"], d["GRPB"], d["GRPC"]) == (0, 1 if pid <= 4 else 2, 4)
+
+
+def test_every_factory_value_names_a_property_of_the_motor_table():
+    # a factory value under a name the main motor firmware does not have (spec §3.2) could
+    # never be read or written over the bus
+    from sim_bus.firmware.motor import ARM_ROLE, MOTOR_VERSION
+    from wamctl.puck.properties import table_for
+
+    table = table_for(ARM_ROLE, 2, MOTOR_VERSION)
+    for pid in range(1, 8):
+        missing = [name for name in arm_defaults(pid) if name not in table]
+        assert missing == [], pid
