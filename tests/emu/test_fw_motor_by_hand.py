@@ -37,6 +37,7 @@ def get(puck, prop_id):
 def test_a_fresh_loop_holds_zero():
     loop = MotorLoop(1e-4, DT)
     assert (loop.ref, loop.vel, loop.goal) == (0.0, 0.0, None) and loop.done
+    assert (loop.vmax, loop.accel) == (0.0, 0.0)  # no profile yet
     loop.advance(DT)
     assert loop.ref == 0.0
 
@@ -98,8 +99,9 @@ def test_trapezoid_units_and_offset():
     puck.on_set(MODE, TRAPEZOIDAL)  # no E yet: to count 0, i.e. raw -1000
     assert puck.loop.goal == -1000.0
     assert puck.loop.vmax == 7000.0 and puck.loop.accel == 2e6
-    puck.on_set(E, 1500)  # a new E while moving restarts toward it
+    puck.on_set(E, 1500)  # a new E while moving restarts toward it, at the same MV
     assert puck.loop.goal == 500.0 and puck.values["MODE"] == TRAPEZOIDAL
+    assert puck.loop.vmax == 7000.0
     other, _ = awake(2)
     other.on_set(E, 1500)  # in IDLE, E is only stored
     assert other.loop.goal is None and other.values["E"] == 1500
@@ -111,6 +113,8 @@ def test_velocity_mode_units_and_set_v_while_moving():
     assert puck.loop.vel == 0.0 and get(puck, V) == 0
     puck.on_set(V, 3)
     assert puck.loop.vel == 3000.0
+    puck.control(0.0, DT)  # the reference starts where the motor is and runs at 3 counts/ms
+    assert puck.loop.ref == pytest.approx(3.0)
     puck.on_set(MODE, IDLE)
     puck.on_set(V, 9)  # outside VELOCITY, V is only stored
     assert puck.loop.vel == 3000.0
@@ -127,9 +131,10 @@ def test_set_p_while_moving_switches_to_pid_at_the_new_set_point():
 
 
 def test_reads_of_mech_and_t_defaults():
-    puck, plant = awake(1, q=1.0)
-    puck.on_set(CTS, 8192)
-    assert get(puck, MECH) == int(1.0 * 8192 / (2 * math.pi)) % 8192
+    puck, plant = awake(1, q=4.0)
+    puck.on_set(CTS, 8192)  # 4 rad = 5215 counts of 8192: MECH is within the revolution
+    assert get(puck, MECH) == int(4.0 * 8192 / (2 * math.pi)) % 8192 == 5215
+    plant.q[0] = 1.0
     puck.on_set(CTS, 0)  # no counts per revolution: the 4096 default scale
     assert puck.read("P") == round(1.0 * 4096 / (2 * math.pi))
     fresh, _ = awake(2)
