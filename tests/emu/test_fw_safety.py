@@ -463,3 +463,262 @@ def test_four_dof_points_at_zero_are_the_dh_chain():
     assert e2[2] == pytest.approx(elbow[2]) and n2[2] == pytest.approx(end[2])
     assert math.hypot(*n2[:2]) == pytest.approx(math.hypot(*end[:2]))
     assert C.DH_WAM7W is not None
+
+
+# -- more by hand (round-2 survivors) ------------------------------------------------------
+
+def dh_points(q):
+    """Elbow and end point from the DH rows with 4×4 matrices (numpy), spec §4.5's points."""
+    import numpy as np
+
+    from wamctl.models import config as C
+
+    T = np.eye(4)
+    elbow = None
+    for i in range(4):
+        a, alpha, d, off = (float(x) for x in C.DH_WAM7W[i])
+        th = q[i] + off
+        Rz = np.array([[math.cos(th), -math.sin(th), 0, 0], [math.sin(th), math.cos(th), 0, 0],
+                       [0, 0, 1, 0], [0, 0, 0, 1]])
+        Tz = np.eye(4)
+        Tz[2, 3] = d
+        Tx = np.eye(4)
+        Tx[0, 3] = a
+        Rx = np.array([[1, 0, 0, 0], [0, math.cos(alpha), -math.sin(alpha), 0],
+                       [0, math.sin(alpha), math.cos(alpha), 0], [0, 0, 0, 1]])
+        T = T @ Rz @ Tz @ Tx @ Rx
+        if i == 2:
+            elbow = T[:3, 3].copy()
+    end = T[:3, 3] + 0.35 * T[:3, 2]
+    return elbow, end
+
+
+def test_four_dof_points_equal_the_dh_chain_with_matrices():
+    import numpy as np
+
+    rng = np.random.default_rng(5)
+    for q in [[0.0] * 4, *rng.uniform(-2.0, 2.0, size=(20, 4)).tolist()]:
+        e, n = four_dof_points(q)
+        e2, n2 = dh_points(q)
+        assert e == pytest.approx(tuple(e2), abs=1e-12) and n == pytest.approx(tuple(n2), abs=1e-12)
+    e, n = four_dof_points([0.0] * 4)
+    assert e == pytest.approx((0.045, 0.0, 0.55), abs=1e-12)  # spec: a3 = 0.045, d3 = 0.55
+
+
+def test_the_cheap_bound_never_underestimates_the_speed():
+    import numpy as np
+
+    rng = np.random.default_rng(9)
+    s, host = active()
+    s.on_set(VL2, 0)  # never a fault: every sample is judged
+    base = [0.3, 1.0, -0.4, 1.2]
+    cycle(s, host, counts(base))
+    prev = joints_of(counts(base))
+    for _ in range(40):
+        q = [b + d for b, d in zip(base, rng.normal(0.0, 0.0004, 4), strict=True)]
+        cycle(s, host, counts(q))
+        now = joints_of(counts(q))
+        a, b = four_dof_points(now), four_dof_points(prev)
+        true = max(math.dist(a[0], b[0]), math.dist(a[1], b[1])) / 0.002
+        assert s.speed >= true * (1 - 1e-9)
+        prev = now
+
+
+def test_each_of_the_first_four_joints_can_fault():
+    for j in range(4):
+        s, host = active()
+        base = [0.3, 1.0, -0.4, 1.2]
+        cycle(s, host, counts(base))
+        q = list(base)
+        q[j] += 0.01  # several m/s at one of the points
+        cycle(s, host, counts(q))
+        assert s.mode == IDLE, j
+        kind, detail = host.logged[-1]
+        assert kind == "fault" and detail.startswith("velocity: ") and detail.endswith(
+            " m/s > VL2 = 1.000 m/s")
+
+
+def test_velocity_thresholds_are_exclusive_and_q412():
+    s, host = active()
+    cycle(s, host, counts(BENT))
+    cycle(s, host, turned(0.0015))
+    v = s.speed
+    s2, h2 = active()
+    s2.on_set(VL1, int(v * 4096) + 1)  # just above the speed: no warning
+    s2.on_set(VL2, int(v * 4096) + 2)
+    cycle(s2, h2, counts(BENT))
+    cycle(s2, h2, turned(0.0015))
+    assert s2.mode == ACTIVE and (s2.read("PEN") & 0b111) == 0b001
+    s3, h3 = active()
+    s3.on_set(VL1, 1)  # a limit of 1 (1/4096 m/s) still counts
+    s3.on_set(VL2, 1)
+    cycle(s3, h3, counts(BENT))
+    cycle(s3, h3, turned(0.0015))
+    assert s3.mode == IDLE
+
+
+def test_escalation_at_exactly_half_a_second():
+    s, host = active()
+    cycle(s, host, counts(BENT))
+    cycle(s, host, turned(0.01))
+    t_fault = host.sim_time
+    k = 0.01
+    while host.sim_time < t_fault + 0.5 - 1e-9:
+        k += 0.01
+        cycle(s, host, turned(k), dt=0.0025)
+        if host.sim_time < t_fault + 0.5 - 1e-9:
+            assert s.mode == IDLE
+    assert s.mode == ESTOP and host.sim_time == pytest.approx(t_fault + 0.5)
+
+
+def test_events_name_who_pressed_what():
+    s, host = board(auto=True)
+    s.press("shift_activate")
+    s.press("shift_idle", by="auto")
+    s.estop()
+    s.press("reset")
+    s.press("estop")
+    assert [(k, d) for _, k, d in s.events] == [
+        ("pendant", "shift_activate"), ("pendant", "shift_idle (auto)"), ("estop", "E-stop"),
+        ("pendant", "reset"), ("pendant", "estop"), ("estop", "pendant E-stop")]
+    assert host.logged == [(k, d) for _, k, d in s.events]
+    assert s.auto_hold  # a person's E-stop holds the automatic presses
+    s.press("shift_idle")
+    assert not s.auto_hold
+    assert s.last_press == (0.0, "shift_idle", "person")
+
+
+def test_reset_shows_as_idle_on_the_pendant_and_disarms_auto():
+    s, host = board(auto=True)
+    s.on_set(ZERO, 1)
+    assert s.state()["pendant"]["waiting_cycles"] == 5
+    s.press("reset")
+    assert (s.read("PEN") >> 26) & 0b11 == 0b10
+    assert s.state()["pendant"]["waiting_cycles"] is None
+    host.sim_time = 0.2  # exactly when the button stops showing
+    assert (s.read("PEN") >> 26) & 0b11 == 0b11
+
+
+def test_session_events_and_reading_zero_only_when_set():
+    s, host = board(auto=True)
+    assert s.read("ZERO") == 0 and s.sessions == 0  # ZERO 0: no session
+    s.on_set(ZERO, 1)
+    assert host.logged[-1] == ("session", "zeroed (ZERO := 1)") and s.sessions == 1
+    s.on_set(ZERO, 1)  # a second announcement restarts the count of this session
+    for _ in range(3):
+        cycle(s, host, [0] * 7)
+    s.read("ZERO")
+    assert s.state()["pendant"]["waiting_cycles"] == 5 and s.sessions == 1
+    s2, h2 = board(auto=True)
+    s2.values["ZERO"] = 1
+    s2.read("ZERO")
+    assert h2.logged[-1] == ("session", "found ZERO = 1")
+    s3, h3 = active(auto=True)
+    s3.fault("torque", "x")
+    s3.on_set(ZERO, 1)
+    assert h3.logged[-1] == ("session", "zeroed (ZERO := 1); waiting for a pendant press after a fault or E-stop")
+    s4, h4 = active(auto=True)
+    for p in h4.arm_pucks:
+        p.values["MODE"] = M_IDLE
+    s4.on_set(ZERO, 1)
+    assert s4.last_press[1:] == ("shift_idle", "auto")
+    s5, h5 = board(auto=True)  # IDLE board, arm idle: a plain session start, no press
+    s5.on_set(ZERO, 1)
+    assert s5.last_press is None and s5.sessions == 1
+
+
+def test_heartbeat_messages_and_policy_off_faults_with_the_arm_idle():
+    s, host = active()  # policy off
+    cycle(s, host, [0] * 7)
+    s.tick(host.sim_time + 0.0605)
+    assert s.mode == IDLE and host.logged[-1] == ("fault", "heartbeat: no position replies for 60 ms")
+    assert (s.read("PEN") >> 9) & 0b111 == 0b100
+    s.tick(host.sim_time + 1.0)  # disarmed: no second fault
+    assert [k for k, _ in host.logged].count("fault") == 1
+    a, ha = active(auto=True)
+    for p in ha.arm_pucks:
+        p.values["MODE"] = M_IDLE  # the driver's clean stop
+    ha.sim_time += 0.002
+    a.overhear_arm_positions([0] * 7)
+    a.tick(ha.sim_time + 0.1)
+    assert a.last_press[1:] == ("shift_idle", "auto") and a.mode == IDLE
+
+
+def test_heartbeat_is_armed_by_the_one_pass_path_and_disarmed_by_activation():
+    s, host = active()
+    host.arm_pucks[0].values["MODE"] = M_TORQUE
+    host.sim_time += 0.002
+    s.overhear_arm_positions([0] * 7)
+    assert s.overheard == 7 and not s.between_samples
+    s.tick(host.sim_time + 0.051)
+    assert s.mode == IDLE
+    s2, h2 = active()
+    cycle(s2, h2, [0] * 7)
+    s2.press("shift_idle")
+    s2.press("shift_activate")
+    s2.tick(h2.sim_time + 1.0)  # no positions since the new activation: not armed
+    assert s2.mode == ACTIVE
+    s3, h3 = board()  # IDLE: positions do not arm the heartbeat
+    h3.sim_time += 0.002
+    s3.overhear_arm_positions([0] * 7)
+    s3.press("shift_activate")
+    s3.tick(h3.sim_time + 1.0)
+    assert s3.mode == ACTIVE
+
+
+def test_overhear_parses_six_byte_and_odd_counts_and_unwraps():
+    s, host = active()
+    s.on_set(VL2, 0)
+    host.sim_time += 0.002
+    for i in range(7):
+        s.overhear(i + 1, 3, raw_pos(5) + raw_pos(0))  # a 6-byte reply: the motor count first
+    assert s._unwrapped == [5] * 7 and not s.between_samples
+    top = (1 << 21) - 3
+    cycle(s, host, [top] * 7)
+    cycle(s, host, [top + 6] * 7)  # wraps to -2^21 + 3 in 22 bits
+    assert s._unwrapped == [top + 6] * 7
+
+
+def test_estop_forgets_the_samples_and_recovers():
+    s, host = active()
+    cycle(s, host, counts(BENT))
+    s.overhear(1, 3, raw_pos(0))
+    s.estop()
+    assert not s.between_samples
+    s.press("shift_idle")
+    s.press("shift_activate")
+    cycle(s, host, turned(0.05))  # the first sample after the E-stop has no predecessor
+    assert s.mode == ACTIVE
+    cycle(s, host, turned(0.05))
+    assert s.mode == ACTIVE
+
+
+def test_torque_slots_and_small_limits():
+    s, host = active()
+    s.on_packed_torques(1, (0, 4732, 0, 0))  # slot 2 counts too
+    assert (s.read("PEN") >> 3) & 0b111 == 0b010
+    s.on_set(TL1, 1)
+    s.on_set(TL2, 1)
+    s.on_packed_torques(2, (0, 2, 0, 0))
+    assert s.mode == IDLE
+
+
+def test_fresh_board_state_and_software_mode_edges():
+    s, host = board()
+    st = s.state()
+    assert (st["speed_m_s"], st["max_torque"], st["zero"]) == (0.0, 0, 0) and not s.between_samples
+    assert st["pendant"]["auto_hold"] is False and st["pendant"]["sessions"] == 0
+    assert not s.auto_hold
+    s.press("shift_activate")
+    s.on_set(MODE, ACTIVE)  # the same mode: ignored, not an IDLE
+    assert s.mode == ACTIVE
+    assert SafetyPuck().id == 10 and SafetyPuck().auto_policy == "off"
+    assert SafetyPuck().read("X7") == 1  # no host: real time
+
+
+def test_safety_factory_values_name_safety_properties():
+    from wamctl.puck.properties import Role, table_for
+
+    table = table_for(int(Role.SAFETY), 2, 150)
+    assert [n for n in safety_defaults() if n not in table] == []
+    assert safety_defaults()["OTEMP"] == 60  # spec §3.2 default
