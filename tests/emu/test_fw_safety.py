@@ -722,3 +722,10 @@ def test_safety_factory_values_name_safety_properties():
     table = table_for(int(Role.SAFETY), 2, 150)
     assert [n for n in safety_defaults() if n not in table] == []
     assert safety_defaults()["OTEMP"] == 60  # spec §3.2 default
+
+
+def test_a_board_without_host_works_at_time_zero():
+    s = SafetyPuck()
+    s.press("shift_activate")  # no arm pucks to set
+    s.press("estop")
+    assert s.mode == ESTOP and [t for t, _, _ in s.events] == [0.0, 0.0, 0.0]
