@@ -109,11 +109,9 @@ MODULES: dict[str, tuple[list[str], list[str]]] = {
     ),
     "fw_motor": (
         ["sim_bus/firmware/motor.py"],
-        [
-            "tests/emu/test_fw_motor.py",
-            "tests/emu/test_fw_motor_by_hand.py",
-            "tests/emu/test_ground_truth_hold.py",
-        ],
+        # the firmware on its own; tests/emu/test_ground_truth_hold.py (the emulator's physics
+        # as ground truth for PID and velocity) also covers it but takes seconds per mutant
+        ["tests/emu/test_fw_motor.py", "tests/emu/test_fw_motor_by_hand.py"],
     ),
     "fw_safety": (
         ["sim_bus/firmware/safety.py"],
