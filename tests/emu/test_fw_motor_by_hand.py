@@ -280,7 +280,23 @@ def test_every_factory_value_names_a_property_of_the_motor_table():
     from sim_bus.firmware.motor import ARM_ROLE, MOTOR_VERSION
     from wamctl.puck.properties import table_for
 
-    table = table_for(ARM_ROLE, 2, MOTOR_VERSION)
+    names = set(table_for(ARM_ROLE, 2, MOTOR_VERSION).names)
     for pid in range(1, 8):
-        missing = [name for name in arm_defaults(pid) if name not in table]
+        missing = [name for name in arm_defaults(pid) if name not in names]  # exact spelling
         assert missing == [], pid
+
+
+def test_each_arm_puck_gets_its_own_motors_inertia_and_brake():
+    from wamctl.models import config as C
+
+    for pid in range(1, 8):
+        puck, _ = awake(pid)
+        assert puck.brake_damping == (0.4, 0.4, 0.4, 0.4, 0.12, 0.12, 0.01)[pid - 1]
+        want = 0.5 * float(C.ARM_MOTOR_ROTOR_INERTIA[pid - 1]) / DT
+        assert puck.loop.kd == pytest.approx(want, rel=1e-12)
+
+
+def test_offsets_come_from_the_hosts_stream_for_this_puck():
+    a = ArmPuck(3, plant=Plant(7), server=Host(), physics_dt=DT)
+    b = ArmPuck(3, plant=Plant(7), server=Host(), physics_dt=DT)
+    assert (a.offset, a.secondary_offset) == (b.offset, b.secondary_offset)  # reproducible

@@ -719,8 +719,8 @@ def test_fresh_board_state_and_software_mode_edges():
 def test_safety_factory_values_name_safety_properties():
     from wamctl.puck.properties import Role, table_for
 
-    table = table_for(int(Role.SAFETY), 2, 150)
-    assert [n for n in safety_defaults() if n not in table] == []
+    names = set(table_for(int(Role.SAFETY), 2, 150).names)
+    assert [n for n in safety_defaults() if n not in names] == []  # exact spelling
     assert safety_defaults()["OTEMP"] == 60  # spec §3.2 default
 
 
