@@ -38,9 +38,14 @@ def real_capture(tmp_path_factory):
         info = json.loads(server.stdout.readline())
         url = f"ws://127.0.0.1:{info['port']}/"
         logger = subprocess.Popen([sys.executable, "-m", "can.logger", "-i", "remote", "-c", url,
-                                   "-f", path], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                                  env=_env(), cwd=ROOT)
-        time.sleep(2.0)  # the logger connects
+                                   "-f", path], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                  text=True, env=_env(), cwd=ROOT)
+        # can.logger prints "Connected to ..." once its bus is open: wait for that line, not
+        # for a fixed time (a loaded machine takes longer than 2 s to import python-can)
+        line = logger.stdout.readline()
+        while line and not line.startswith("Connected to"):
+            line = logger.stdout.readline()
+        assert line.startswith("Connected to"), logger.stderr.read()
         spec = f"remote:{url}"
         # probe windows of 0.2 s: a websocket on a loaded machine is slower than a CAN bus
         r = _wamctl("discover", "--bus", spec, "--wake-settle", "0.1", "--window", "0.2")

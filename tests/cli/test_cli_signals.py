@@ -66,11 +66,27 @@ def test_sigterm_during_a_hand_move_idles_the_hand():
     assert "interrupted by SIGTERM" in final and "hand stopped: MODE IDLE" in final
 
 
+def _wait_for_start_up_handler(proc: subprocess.Popen, timeout: float = 60.0) -> None:
+    """Until the program has installed its start-up SIGTERM handler (``wamctl.cli.main``,
+    before its imports): read from the kernel's caught-signal mask, not guessed with a sleep
+    (on a loaded machine the interpreter may take seconds to get there)."""
+    bit = 1 << (signal.SIGTERM - 1)
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and proc.poll() is None:
+        with open(f"/proc/{proc.pid}/status") as f:
+            caught = next(int(ln.split()[1], 16) for ln in f if ln.startswith("SigCgt:"))
+        if caught & bit:
+            return
+        time.sleep(0.005)
+    raise AssertionError(f"no start-up signal handler (exit {proc.poll()})")
+
+
+@pytest.mark.skipif(not os.path.exists("/proc/self/status"), reason="needs /proc")
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_signal_during_start_up(sig):
     proc = _spawn("monitor", "--count", "100000", *SIM)
     try:
-        time.sleep(1.0)  # imports done, simulator starting
+        _wait_for_start_up_handler(proc)  # the program runs; its imports and start-up follow
         proc.send_signal(sig)
         out, err = proc.communicate(timeout=30)
     finally:
