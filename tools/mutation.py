@@ -81,15 +81,27 @@ MODULES: dict[str, tuple[list[str], list[str]]] = {
     ),
     "blocks": (
         ["wamctl/control/blocks.py"],
-        ["tests/unit/test_control_blocks.py", "tests/unit/test_control_blocks_contract.py"],
+        [
+            "tests/unit/test_control_blocks.py",
+            "tests/unit/test_control_blocks_contract.py",
+            "tests/unit/test_control_blocks_by_hand.py",
+        ],
     ),
     "loop": (
         ["wamctl/control/loop.py"],
-        ["tests/unit/test_control_loop.py", "tests/unit/test_control_loop_contract.py"],
+        [
+            "tests/unit/test_control_loop.py",
+            "tests/unit/test_control_loop_contract.py",
+            "tests/unit/test_control_loop_by_hand.py",
+        ],
     ),
     "low_level": (
         ["wamctl/robot/low_level.py"],
-        ["tests/unit/test_devices.py", "tests/unit/test_low_level.py"],
+        [
+            "tests/unit/test_devices.py",
+            "tests/unit/test_low_level.py",
+            "tests/unit/test_low_level_scripted.py",
+        ],
     ),
     "safety": (
         ["wamctl/devices/safety.py"],
@@ -97,11 +109,16 @@ MODULES: dict[str, tuple[list[str], list[str]]] = {
     ),
     "fw_motor": (
         ["sim_bus/firmware/motor.py"],
-        ["tests/emu/test_fw_motor.py", "tests/emu/test_ground_truth_hold.py"],
+        # the firmware on its own; tests/emu/test_ground_truth_hold.py (the emulator's physics
+        # as ground truth for PID and velocity) also covers it but takes seconds per mutant
+        ["tests/emu/test_fw_motor.py", "tests/emu/test_fw_motor_by_hand.py"],
     ),
     "fw_safety": (
         ["sim_bus/firmware/safety.py"],
-        ["tests/emu/test_peer_safety.py", "tests/emu/test_fw_safety.py"],
+        # the firmware on its own: the peer tests reach it through the server with wake
+        # delays (seconds per mutant), and their remote variants run a subprocess that
+        # imports the installed tree, not mutmut's copy
+        ["tests/emu/test_fw_safety.py"],
     ),
 }
 
@@ -200,7 +217,10 @@ def status() -> dict:
              36: "timeout", -24: "timeout", 24: "timeout", 152: "timeout", 255: "timeout",
              None: "pending"}
     for meta in sorted((ROOT / "mutants").rglob("*.py.meta")):
-        data = json.loads(meta.read_text())
+        try:
+            data = json.loads(meta.read_text())
+        except (json.JSONDecodeError, OSError):  # being written by the run right now
+            continue
         counts: dict[str, int] = {}
         for code in data.get("exit_code_by_key", {}).values():
             key = codes.get(code, "other")
