@@ -409,7 +409,7 @@ def main(argv: list[str] | None = None) -> int:
         "lockstep_vs_ceiling_ratio": round(f / ceiling["ceiling_factor"], 3),
         "lockstep_cpu_vs_ceiling_cpu_ratio": round(
             inproc["cpu_median"] / ceiling["ceiling_cpu_factor"], 3),
-        "target_reachable_on_this_machine": ceiling["ceiling_factor"] >= 20,
+        "ceiling_above_target": ceiling["ceiling_factor"] >= 20,
         "lockstep_virtual_bus_factor": round(inproc_virtual["median"], 2),
         "lockstep_virtual_bus_runs": inproc_virtual["runs"],
         "driver_lockstep_factor": round(driver["factor"], 2),
