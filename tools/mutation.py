@@ -74,6 +74,10 @@ MODULES: dict[str, tuple[list[str], list[str]]] = {
         ["learning/skill.py"],
         [
             "tests/learning/test_learning_skill.py",
+            # the fitted state (save / load) is Skill's too: the round trips and the v1 files
+            "tests/learning/test_learning_io.py",
+            "tests/learning/test_learning_io_v1.py",
+            "tests/learning/test_skill_sigma_floor.py",
             # the kernel / GMM / IVM fits and the determinism check take 3-15 s each per run
             "-k",
             "not klr and not ivm and not gmm and not deterministic and not string_labels",
