@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import threading
+import time
 
 import can
 import pytest
@@ -96,8 +97,17 @@ def test_bus_stats_live(cli, sim_channel):
     stop = threading.Event()
 
     def poll():
+        # stop-and-wait: the next GET only once the last one's reply is on the bus, so at
+        # most one GET is in flight at either edge of the window however late the emulator
+        # answers on a loaded host (a GET every 5 ms regardless left several in flight
+        # under load: 55 GETs against 58 replies counted)
         while not stop.is_set():
             host.send(can.Message(arbitration_id=0x00A, data=b"\x08", is_extended_id=False))
+            deadline = time.monotonic() + 1.0
+            while not stop.is_set() and time.monotonic() < deadline:
+                m = host.recv(0.05)
+                if m is not None and m.arbitration_id == 0x546:
+                    break
             stop.wait(0.005)
 
     t = threading.Thread(target=poll, daemon=True)
@@ -112,7 +122,8 @@ def test_bus_stats_live(cli, sim_channel):
     assert r.code == 0 and rep["seconds"] == 0.3
     # each GET MODE to the safety puck (0x00A) is answered on 0x546
     n_get, n_reply = rep["per_id"]["0x00a"]["frames"], rep["per_id"]["0x546"]["frames"]
-    assert n_get > 10 and abs(n_get - n_reply) <= 1
+    # (stop-and-wait: a few GETs even on a loaded host, each reply counted with its GET)
+    assert n_get >= 5 and abs(n_get - n_reply) <= 1
     assert set(rep["per_puck"]) == {"host→safety", "safety"}
 
 
