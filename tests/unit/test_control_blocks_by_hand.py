@@ -339,3 +339,15 @@ def test_frozen_tables_are_read_only():
     with pytest.raises(ValueError):
         B.KP_WAM7W[0] = 1.0
     assert B._ro([1, 2]).flags.writeable is False
+
+
+def test_a_goal_longer_than_the_hold_is_refused_not_cut():
+    from wamctl.control.blocks import JointHold
+    from wamctl.errors import ConfigurationError
+
+    with pytest.raises(ConfigurationError, match=r"^q_goal must have shape \(2,\), got \(3,\)$"):
+        JointHold(None, q_goal=[0.1, 0.2, 0.3], n=2)
+    # gains keep their first n values: the wam7w defaults on a smaller arm
+    hold = JointHold(None, q_goal=[0.1, 0.2], n=2, kp=[1.0, 2.0, 3.0])
+    np.testing.assert_array_equal(hold.kp, [1.0, 2.0])
+    np.testing.assert_array_equal(hold.goal, [0.1, 0.2])

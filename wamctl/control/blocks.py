@@ -60,12 +60,15 @@ CONTROL_SIGNAL_LIMIT_WAM7W = _ro([25, 20, 15, 15, 5, 5, 5])
 CONTINUOUS_TORQUE_WAM7W = _ro([62.6, 84.2, 50.1, 26.8, 6.9, 6.9, 1.36])
 
 
-def _vec(value: Any, n: int, name: str) -> np.ndarray:
+def _vec(value: Any, n: int, name: str, *, truncate: bool = True) -> np.ndarray:
+    """``value`` as a finite vector of shape (n,); a scalar is broadcast. With ``truncate``
+    (gains and limits) a longer vector keeps its first n values (the wam7w defaults on a
+    4-DOF arm: J1-J4); a goal is never cut (a 7-joint goal on a 4-joint hold is a mistake)."""
     a = np.asarray(value, dtype=float)
     if a.ndim == 0:
         a = np.full(n, float(a))
-    elif a.shape[0] > n and a.ndim == 1:
-        a = a[:n]  # wam7w defaults on a 4-DOF arm: J1-J4
+    elif truncate and a.ndim == 1 and a.shape[0] > n:
+        a = a[:n]
     if a.shape != (n,):
         raise ConfigurationError(f"{name} must have shape ({n},), got {a.shape}")
     if not np.isfinite(a).all():
@@ -163,7 +166,7 @@ class JointHold(_DynBlock):
         self.goal_velocity = np.zeros(n)
         self._fixed_goal = q_goal is not None
         if q_goal is not None:
-            self.goal[:] = _vec(q_goal, n, "q_goal")
+            self.goal[:] = _vec(q_goal, n, "q_goal", truncate=False)
         self.integral = np.zeros(n)
         self.error = np.zeros(n)
         self._u = np.zeros(n)
