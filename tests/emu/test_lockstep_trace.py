@@ -17,7 +17,8 @@ _TOOL = Path(__file__).resolve().parents[2] / "tools" / "lockstep_trace.py"
 # tools/lockstep_trace.py --seed 0 --ticks 1500 on main at 18891d9 (before the speed-up)
 GOLDEN = {
     "sha256": "51fde4f73c79b8088083503cfd994bcb035ae2cebe193b328e53c7f8f971b340",
-    "mujoco": "4.1.0",
+    # MuJoCo versions whose run gives this very digest (4.2.0 checked 2026-12-19: identical)
+    "mujoco": ("4.1.0", "4.2.0"),
     "numpy": "2.4.6",
     "machine": "x86_64",
 }
@@ -31,8 +32,8 @@ def _tool():
 
 
 def test_a_seeded_lockstep_run_is_bit_for_bit_the_recorded_one():
-    if (mujoco.__version__, np.__version__, platform.machine()) != (
-            GOLDEN["mujoco"], GOLDEN["numpy"], GOLDEN["machine"]):
+    if (mujoco.__version__ not in GOLDEN["mujoco"]
+            or (np.__version__, platform.machine()) != (GOLDEN["numpy"], GOLDEN["machine"])):
         pytest.skip("the golden trace was recorded with other MuJoCo/numpy/CPU")
     t = _tool()
     trace = t.record(seed=0, ticks=1500)
