@@ -241,9 +241,9 @@ class SimServer:
         self._sim0 = 0.0
 
         if world is None:
-            from sim_bus.physics import World
+            from sim_bus.physics.registry import make_world
 
-            world = World(scene, seed=seed, timestep=physics_dt, hand=hand, ft=ft)
+            world = make_world(scene, seed=seed, timestep=physics_dt, hand=hand, ft=ft)
         self.world = world
 
         # motor-side snapshots the pucks read and write

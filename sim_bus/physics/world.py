@@ -29,6 +29,7 @@ import numpy as np
 
 from sim_bus.physics import params as P
 from sim_bus.physics.robot import ARM_ACTUATORS, HAND_ACTUATORS, build_robot_spec
+from sim_bus.physics.scenes import EmptyScene, Scene
 from wamctl.errors import ConfigurationError, WamError
 from wamctl.models import config as C
 
@@ -71,11 +72,10 @@ class World:
 
     Parameters
     ----------
-    scene : str
-        A name in :data:`sim_bus.physics.scenes.SCENES` ("empty", "pick_place", "bulb",
-        "cylinders", "bin").
-    seed : int
-        Seeds the world's generator (scene randomisation, tracker noise).
+    scene : Scene, optional
+        What is on the table (:mod:`sim_bus.physics.scenes`); its generator is the world's
+        (scene randomisation, tracker noise). Default: an :class:`EmptyScene` with a
+        generator seeded 0. By name: :func:`sim_bus.physics.registry.make_world`.
     timestep : float
         Physics step [s] (1 ms: wam_model §6.2).
     hand : bool
@@ -83,8 +83,6 @@ class World:
     ft : bool
         Add the wrist F/T sensor (force, torque, accelerometer). Without it
         :meth:`ft_wrench` / :meth:`ft_accel` raise :class:`ConfigurationError`.
-    scene_options : dict, optional
-        Passed to the scene (see the scene's ``default_options``).
     breakaway_torque : float, optional
         TorqueSwitch threshold at the inner joint [N·m]; default
         :data:`sim_bus.physics.params.BREAKAWAY_TORQUE`.
@@ -95,7 +93,7 @@ class World:
     Raises
     ------
     ConfigurationError
-        Unknown scene or option, bad timestep.
+        Bad timestep.
 
     Notes
     -----
@@ -103,24 +101,24 @@ class World:
     joints 0), zero velocity. World frame = robot base frame (see scenes).
     """
 
-    def __init__(self, scene: str = "empty", *, seed: int = 0, timestep: float = 0.001,
+    def __init__(self, scene: Scene | None = None, *, timestep: float = 0.001,
                  hand: bool = True, ft: bool = False,
-                 scene_options: dict[str, Any] | None = None,
                  breakaway_torque: float | None = None,
                  spec_edit: Callable[[mujoco.MjSpec], None] | None = None) -> None:
-        from sim_bus.physics.scenes import SCENES
-
         if not (0 < timestep <= 0.01):
             raise ConfigurationError(f"timestep must be in (0, 0.01] s, got {timestep}")
-        if scene not in SCENES:
-            raise ConfigurationError(f"unknown scene {scene!r}; known: {sorted(SCENES)}")
-        self.seed = int(seed)
-        self.rng = np.random.default_rng(self.seed)
+        if scene is None:
+            scene = EmptyScene(np.random.default_rng(0))
+        elif not isinstance(scene, Scene):
+            raise ConfigurationError(
+                f"scene must be a Scene object, got {type(scene).__name__} {scene!r} "
+                "(by name: sim_bus.physics.registry.make_world)")
+        self.scene = scene
+        self.rng = scene.rng
         self.has_hand = bool(hand)
         self.has_ft = bool(ft)
         self.breakaway_torque = float(P.BREAKAWAY_TORQUE if breakaway_torque is None
                                       else breakaway_torque)
-        self.scene = SCENES[scene](self.rng, **(scene_options or {}))
         spec = build_robot_spec(hand=hand, ft=ft, timestep=timestep)
         self.scene.build(spec)
         if spec_edit is not None:

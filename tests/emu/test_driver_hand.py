@@ -22,7 +22,7 @@ from wamctl.robot import discover, wake
 
 mujoco = pytest.importorskip("mujoco")
 sim_server = pytest.importorskip("sim_bus.server")
-from sim_bus.physics import World  # noqa: E402
+from sim_bus.physics import World, make_world  # noqa: E402
 from sim_bus.physics import params as P  # noqa: E402
 
 _counter = itertools.count()
@@ -61,7 +61,7 @@ def _close(server, bus, d):
 
 
 def test_hand_closes_on_object_and_strain_rises():
-    world = World("empty", seed=0, spec_edit=_object_in_palm)
+    world = make_world("empty", seed=0, spec_edit=_object_in_palm)
     server, bus, d, hand = _hand_rig(f"driver-hand-{next(_counter)}", world)
     try:
         assert hand.strain_gauges()[:3].tolist() == [2000, 2000, 2000]
@@ -83,7 +83,7 @@ def test_hand_closes_on_object_and_strain_rises():
 
 
 def test_hand_without_object_closes_fully_and_moves_in_radians():
-    world = World("empty", seed=5)
+    world = make_world("empty", seed=5)
     server, bus, d, hand = _hand_rig(f"driver-hand-{next(_counter)}", world)
     try:
         hand.initialize(timeout=10.0)

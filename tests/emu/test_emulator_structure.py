@@ -60,9 +60,9 @@ def test_server_splits_ids_with_the_shared_masks():
 
 
 def test_world_scale_friction_scales_from_the_originals_and_restores():
-    from sim_bus.physics import World
+    from sim_bus.physics import make_world
 
-    w = World("pick_place", seed=0, hand=False)
+    w = make_world("pick_place", seed=0, hand=False)
     m = w.model
     before = m.geom_friction.copy()
     names = w.scale_friction(0.5)
@@ -123,9 +123,9 @@ def test_one_restore_undoes_every_scaled_body_and_a_body_restore_keeps_the_other
     """A slip that also scaled hand bodies by name is undone by one ``scale_friction(1.0)``
     to the exact originals; restoring one body leaves the others restorable (their
     originals are not forgotten, so a later scale does not take a scaled value as original)."""
-    from sim_bus.physics import World
+    from sim_bus.physics import make_world
 
-    w = World("pick_place", seed=0, hand=True)
+    w = make_world("pick_place", seed=0, hand=True)
     m = w.model
     before = m.geom_friction.copy()
     finger = next(m.body(i).name for i in range(m.nbody) if m.body(i).name.startswith("bhand"))
@@ -140,3 +140,86 @@ def test_one_restore_undoes_every_scaled_body_and_a_body_restore_keeps_the_other
     w.scale_friction(0.1, finger)
     w.scale_friction(1.0)             # every scaled geom, the hand's included
     np.testing.assert_array_equal(m.geom_friction, before)
+
+
+def _runtime_imports(path: Path, modules: set[str]) -> set[str]:
+    """``sim_bus`` modules ``path`` imports at run time (anywhere but ``if TYPE_CHECKING``).
+
+    ``from pkg import sub`` counts as an import of the submodule ``pkg.sub`` when that is a
+    module, else of ``pkg`` (a name its ``__init__`` defines)."""
+    tree = ast.parse(path.read_text())
+    typing_only = {id(n) for node in ast.walk(tree)
+                   if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test)
+                   for n in ast.walk(node)}
+    out: set[str] = set()
+    for node in ast.walk(tree):
+        if id(node) in typing_only:
+            continue
+        if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("sim_bus"):
+            for a in node.names:
+                sub = f"{node.module}.{a.name}"
+                out.add(sub if sub in modules else node.module)
+        elif isinstance(node, ast.Import):
+            out.update(a.name for a in node.names if a.name.startswith("sim_bus"))
+    return out
+
+
+def _module_graph() -> dict[str, set[str]]:
+    mods = {}
+    for p in ROOT.rglob("*.py"):
+        parts = p.relative_to(ROOT.parent).with_suffix("").parts
+        mods[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = p
+    # a module's own packages are initialised before it whatever it imports: not an edge
+    return {m: {i for i in _runtime_imports(p, set(mods))
+                if i in mods and i != m and not m.startswith(f"{i}.")}
+            for m, p in mods.items()}
+
+
+def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """Every elementary cycle's nodes, found by a depth-first search from each node."""
+    found = []
+
+    def walk(start: str, node: str, path: list[str]) -> None:
+        for nxt in sorted(graph[node]):
+            if nxt == start:
+                found.append(path)
+            elif nxt not in path and nxt > start:  # each cycle once, from its least node
+                walk(start, nxt, [*path, nxt])
+
+    for m in sorted(graph):
+        walk(m, m, [m])
+    return found
+
+
+def test_no_import_cycles_inside_sim_bus_lazy_imports_included():
+    graph = _module_graph()
+    assert "sim_bus.physics.registry" in graph["sim_bus.server"]  # the walk sees lazy imports
+    assert _cycles(graph) == []
+
+
+def test_the_cycle_finder_finds_a_cycle():
+    assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": set()}) == [["a", "b", "c"]]
+
+
+def test_the_world_knows_no_scene_by_name_and_the_registry_sits_above_both():
+    graph = _module_graph()
+    world = graph["sim_bus.physics.world"]
+    assert "sim_bus.physics.registry" not in world
+    assert {"sim_bus.physics.world", "sim_bus.physics.scenes"} <= graph["sim_bus.physics.registry"]
+    for name, deps in graph.items():
+        if name.startswith("sim_bus.physics.scenes"):
+            assert "sim_bus.physics.world" not in deps and "sim_bus.physics.registry" not in deps
+
+
+def test_the_world_takes_a_scene_object_and_uses_its_generator():
+    from sim_bus.physics import World
+    from sim_bus.physics.registry import make_scene, make_world
+    from wamctl.errors import ConfigurationError
+
+    scene = make_scene("bulb", seed=1)
+    w = World(scene, hand=False)
+    assert w.scene is scene and w.rng is scene.rng
+    # the same seed by name gives the same randomised scene
+    assert make_world("bulb", seed=1, hand=False).scene.release_turns == scene.release_turns
+    with pytest.raises(ConfigurationError, match=r"^scene must be a Scene object, got str 'bulb'"):
+        World("bulb")

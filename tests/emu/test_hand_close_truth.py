@@ -24,7 +24,7 @@ from wamctl.puck.ids import HAND_IDS, Group
 from wamctl.robot import discover, wake
 
 sim_server = pytest.importorskip("sim_bus.server")
-from sim_bus.physics import World  # noqa: E402
+from sim_bus.physics import make_world  # noqa: E402
 
 pytestmark = pytest.mark.timeout(120)
 _counter = itertools.count()
@@ -34,7 +34,7 @@ FINGER_CPR, SPREAD_CPR = 81_487.3, 11_408.2
 
 
 def test_hand_init_then_close_reaches_the_close_target_in_the_world():
-    world = World("empty", seed=0)
+    world = make_world("empty", seed=0)
     world.set_arm_joint_positions(np.zeros(7))  # arm straight up: the hand clear of the table
     server = sim_server.SimServer(f"virtual:hand-truth-{next(_counter)}", lockstep=True, seed=0,
                                   world=world).start()

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from sim_bus.human_bulb import MP_NAMES, TURN, bulb_task, release_range_for
-from sim_bus.physics import World
+from sim_bus.physics import make_world
 from wamctl.errors import ConfigurationError
 from wamctl.experiments.light_bulb import judge_switch
 from wamctl.mp_library import load_library
@@ -51,7 +51,7 @@ def test_release_range_gives_the_asked_unscrew_counts():
 
 
 def test_bulb_task_matches_the_library_and_ends_at_home():
-    w = World("bulb", seed=0, scene_options={"release_turns": 1.0, "grasp_latch": True})
+    w = make_world("bulb", seed=0, scene_options={"release_turns": 1.0, "grasp_latch": True})
     task = bulb_task(w.scene)
     lib = load_library("wamctl/libraries/light_bulb.toml")
     assert task.names == lib.names == list(MP_NAMES)
@@ -110,7 +110,7 @@ def test_dwell_restarts_its_clock_at_each_activation():
 def test_bulb_human_repeats_the_cycle_until_loose_and_counts_unscrews():
     from sim_bus.human_bulb import BulbHuman
 
-    w = World("bulb", seed=0, scene_options={"release_turns": 1.0, "grasp_latch": True})
+    w = make_world("bulb", seed=0, scene_options={"release_turns": 1.0, "grasp_latch": True})
     w.scene.reset(w)
     h = BulbHuman(w, bulb_task(w.scene), press=lambda cmd: {"ok": True})
     ix = {n: i for i, n in enumerate(MP_NAMES)}
@@ -138,7 +138,7 @@ def test_latch_cages_the_bulb_turns_it_and_lets_go_when_the_hand_opens():
     from sim_bus.human import PALM_DOWN, tool_ik
     from sim_bus.human_bulb import CAGE_HEIGHT
 
-    w = World("bulb", seed=0, scene_options={"release_turns": 0.3, "grasp_latch": True})
+    w = make_world("bulb", seed=0, scene_options={"release_turns": 0.3, "grasp_latch": True})
     q = tool_ik(w, np.asarray(w.scene.socket_top) + np.array([0, 0, CAGE_HEIGHT]), PALM_DOWN)
     for _ in range(600):  # close the fingers (motor torque), arm held kinematically
         _hold_arm_at(w, q)

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from sim_bus.human import GRASP_HEIGHT, PALM_DOWN, tool_ik
-from sim_bus.physics import World
+from sim_bus.physics import World, make_world
 from sim_bus.physics import params as P
 from wamctl.dynamics import WamDynamics
 from wamctl.models import config as C
@@ -74,7 +74,7 @@ class Rig:
 
 
 def _grasp_and_lift(offset=(0.0, 0.0)):
-    w = World("pick_place", seed=0)
+    w = make_world("pick_place", seed=0)
     rig = Rig(w, offset)
     z0 = rig.zc + GRASP_HEIGHT
     w.set_arm_joint_positions(rig.q_at(z0))
@@ -120,7 +120,7 @@ def test_closed_hand_lifts_the_cube_and_drops_it_on_open(offset):
 def test_an_undriven_finger_is_not_backdriven():
     """The self-locking worm: an idle finger holds 2 N·m at the inner joint (MuJoCo's soft
     friction lets it creep < 0.03 rad/s without noslip); a driven finger gives way."""
-    w = World("empty", seed=0)
+    w = make_world("empty", seed=0)
     w.set_arm_joint_positions([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
     w.set_hand_joint_positions([1.0, 1.0, 1.0])
     w.model.opt.gravity[:] = 0

@@ -18,7 +18,7 @@ from sim_bus.human import (
     pick_place_task,
     tool_ik,
 )
-from sim_bus.physics import World
+from sim_bus.physics import World, make_world
 from wamctl.errors import ConfigurationError
 
 
@@ -26,7 +26,7 @@ from wamctl.errors import ConfigurationError
 
 
 def test_step_hook_runs_after_every_step_in_order_and_can_be_removed():
-    w = World("empty", hand=False)
+    w = make_world("empty", hand=False)
     calls = []
 
     def a(world):
@@ -55,7 +55,7 @@ def test_step_hook_runs_after_every_step_in_order_and_can_be_removed():
 
 
 def test_step_hook_wrench_moves_the_body_on_the_next_step():
-    w = World("pick_place", hand=True)
+    w = make_world("pick_place", hand=True)
     w.set_body_pose("object", [0.5, 0.0, 0.3])  # in the air, away from everything
     obj = w.body_id("object")
     mass = float(w.model.body_mass[obj])
@@ -70,7 +70,7 @@ def test_step_hook_wrench_moves_the_body_on_the_next_step():
 
 
 def test_ground_truth_accessors():
-    w = World("pick_place")
+    w = make_world("pick_place")
     T = np.empty((4, 4))
     assert w.tool_pose(T) is T
     np.testing.assert_allclose(T, w.body_pose("wam_tool"))
@@ -260,7 +260,7 @@ def test_human_is_deterministic_for_a_seed(three_step_run):
     # repeatable (on a threaded virtual: bus it differs at the 1e-6 level)
     for x, y in zip(teach.tool_at, t2.tool_at, strict=True):
         np.testing.assert_array_equal(x, y)
-    h3 = VirtualHuman(World("empty"), three_step_task(None), press=lambda c: {"ok": True},
+    h3 = VirtualHuman(make_world("empty"), three_step_task(None), press=lambda c: {"ok": True},
                       seed=4)
     h3._begin_demo(0.0)
     assert not np.array_equal(h3.log[0]["goals"]["out"], human.log[0]["goals"]["out"])
@@ -270,7 +270,7 @@ def _world_run(seed):
     """The human on a bare World whose arm floats on the exact MuJoCo gravity (no driver)."""
     from wamctl.models import config as C
 
-    w = World("empty", seed=0)
+    w = make_world("empty", seed=0)
     task = three_step_task(w)
     w.set_arm_joint_positions(tool_ik(w, task.start, task.orientation))
     m2jp_t = np.linalg.inv(C.J2MP_WAM7W).T
@@ -347,7 +347,7 @@ def test_task_validation():
         HumanStep("a", (0, 0, 0), switch_range=(0.5, 1.2))
     with pytest.raises(ConfigurationError):
         HumanTask([HumanStep("a", (0, 0, 0))], start=(0, 0, 0.5), orientation=np.ones((3, 3)))
-    w = World("empty")
+    w = make_world("empty")
     with pytest.raises(ConfigurationError):
         tool_ik(w, (3.0, 0.0, 0.0))  # out of reach
 
@@ -355,7 +355,7 @@ def test_task_validation():
 def _float_world():
     from wamctl.models import config as C
 
-    w = World("empty", seed=0)
+    w = make_world("empty", seed=0)
     m2jp_t = np.linalg.inv(C.J2MP_WAM7W).T
     arm = [w.model.joint(n).dofadr[0] for n in C.ARM_JOINT_NAMES]
 

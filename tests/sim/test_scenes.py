@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from sim_bus.physics import World
-from sim_bus.physics.scenes import SCENES
+from sim_bus.physics import World, make_world
+from sim_bus.physics.registry import SCENES
 from wamctl.errors import ConfigurationError
 from wamctl.models import config as C
 
@@ -23,7 +23,7 @@ def test_scene_registry():
 
 @pytest.mark.parametrize("name", sorted(SCENES))
 def test_scene_steps_one_second_under_random_torques(name):
-    w = World(name, seed=7, ft=True)
+    w = make_world(name, seed=7, ft=True)
     rng = np.random.default_rng(100)
     lim = 0.3 * np.asarray(C.ARM_MOTOR_CONTINUOUS_TORQUE)
     for _ in range(500):  # 500 ticks x 2 ms
@@ -37,13 +37,13 @@ def test_scene_steps_one_second_under_random_torques(name):
 
 def test_unknown_scene_and_option():
     with pytest.raises(ConfigurationError):
-        World("moon")
+        make_world("moon")
     with pytest.raises(ConfigurationError):
-        World("bulb", scene_options={"colour": "red"})
+        make_world("bulb", scene_options={"colour": "red"})
     with pytest.raises(ConfigurationError):
-        World("cylinders", scene_options={"length": 0.1})
+        make_world("cylinders", scene_options={"length": 0.1})
     with pytest.raises(ConfigurationError):
-        World("empty").tracker_pose()
+        make_world("empty").tracker_pose()
 
 
 def _unscrew(w: World, torque: float, max_ticks: int):
@@ -59,7 +59,7 @@ def _unscrew(w: World, torque: float, max_ticks: int):
 
 
 def test_bulb_rises_with_the_thread_and_comes_loose():
-    w = World("bulb", seed=3, scene_options={"release_turns": 1.25})
+    w = make_world("bulb", seed=3, scene_options={"release_turns": 1.25})
     scene = w.scene
     z0 = w.body_pose("bulb")[2, 3]
     trace = _unscrew(w, 0.12, 3000)
@@ -76,7 +76,7 @@ def test_bulb_rises_with_the_thread_and_comes_loose():
 
 
 def test_bulb_does_not_lift_while_engaged():
-    w = World("bulb", seed=3, scene_options={"release_turns": 3.0})
+    w = make_world("bulb", seed=3, scene_options={"release_turns": 3.0})
     z0 = w.body_pose("bulb")[2, 3]
     w.apply_external_wrench("bulb", [0, 0, 2.0, 0, 0, 0])  # pull up, no twist
     w.step(300)
@@ -85,9 +85,9 @@ def test_bulb_does_not_lift_while_engaged():
 
 
 def test_bulb_release_turns_are_seeded():
-    a = World("bulb", seed=1).scene.release_turns
-    b = World("bulb", seed=1).scene.release_turns
-    c = World("bulb", seed=2).scene.release_turns
+    a = make_world("bulb", seed=1).scene.release_turns
+    b = make_world("bulb", seed=1).scene.release_turns
+    c = make_world("bulb", seed=2).scene.release_turns
     assert a == b != c
     lo, hi = SCENES["bulb"].default_options["release_range"]
     assert lo <= a <= hi
@@ -96,7 +96,7 @@ def test_bulb_release_turns_are_seeded():
 @pytest.mark.parametrize("pose, zsign", [("standing", 1), ("upside_down", -1), ("lying", 0)])
 @pytest.mark.parametrize("length", [0.08, 0.16, 0.24])
 def test_cylinder_poses_rest_on_table(pose, zsign, length):
-    w = World("cylinders", seed=0, scene_options={"length": length, "pose": pose,
+    w = make_world("cylinders", seed=0, scene_options={"length": length, "pose": pose,
                                                   "rotation": 0.4})
     w.step(300)
     T = w.scene.true_pose(w)
@@ -110,7 +110,7 @@ def test_cylinder_poses_rest_on_table(pose, zsign, length):
 
 
 def test_tracker_noise_statistics_and_seed():
-    w = World("cylinders", seed=5)
+    w = make_world("cylinders", seed=5)
     w.step(50)
     T = w.scene.true_pose(w)
     pos_err, rot_err = [], []
@@ -126,7 +126,7 @@ def test_tracker_noise_statistics_and_seed():
 
 def test_tracker_is_reproducible_for_a_seed():
     def first_readings(seed):
-        w = World("cylinders", seed=seed)
+        w = make_world("cylinders", seed=seed)
         w.step(10)
         return np.array([w.tracker_pose() for _ in range(3)])
 
@@ -135,7 +135,7 @@ def test_tracker_is_reproducible_for_a_seed():
 
 
 def test_pick_place_object_rests_at_a():
-    w = World("pick_place", seed=0)
+    w = make_world("pick_place", seed=0)
     w.step(200)
     p = w.body_pose("object")[:3, 3]
     np.testing.assert_allclose(p, [0.55, -0.25, 0.03], atol=2e-3)

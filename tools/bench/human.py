@@ -28,14 +28,14 @@ import numpy as np
 from _common import conditions, target
 
 from sim_bus.human import VirtualHuman, pick_place_task, tool_ik
-from sim_bus.physics import World
+from sim_bus.physics import make_world
 from wamctl.models import config as C
 
 TARGET_US = 50.0
 
 
 def _run(steps: int, with_human: bool) -> float:
-    w = World("pick_place", seed=0)
+    w = make_world("pick_place", seed=0)
     task = pick_place_task(w.scene, demonstrations=50)
     w.set_arm_joint_positions(tool_ik(w, task.start, task.orientation))
     m2jp_t = np.linalg.inv(C.J2MP_WAM7W).T

@@ -108,8 +108,9 @@ class SimRig:
         from wamctl.robot.connect import connect
         from wamctl.simulation import SimServer, sim_module
 
-        world = sim_module("physics").World(self.scene_name, seed=self.seed, hand=self.has_hand,
-                                            ft=self.has_ft, scene_options=self.scene_options)
+        world = sim_module("physics").make_world(
+            self.scene_name, seed=self.seed, hand=self.has_hand, ft=self.has_ft,
+            scene_options=self.scene_options)
         spec = f"sim:wamctl-rig-{os.getpid()}-{next(_counter)}"
         self.server = SimServer(spec, scene=self.scene_name, lockstep=True, seed=self.seed,
                                 hand=self.has_hand, ft=self.has_ft, world=world)

@@ -1,8 +1,9 @@
 """Scenes: what is on the table around the robot.
 
-``SCENES`` maps a scene name to its :class:`~sim_bus.physics.scenes._base.Scene` class;
-``World(scene=name, seed=..., scene_options={...})`` builds one. Every scene documents what it
-models and what it does not (``SCENES[name].describe()``).
+Each scene is a :class:`~sim_bus.physics.scenes._base.Scene` subclass, built with the world's
+generator and its options and handed to :class:`~sim_bus.physics.world.World`. Scenes are
+looked up by name in :mod:`sim_bus.physics.registry` (``SCENES``, ``make_world``). Every scene
+documents what it models and what it does not (``describe()``).
 """
 
 from __future__ import annotations
@@ -14,9 +15,4 @@ from sim_bus.physics.scenes.cylinders import CylinderScene
 from sim_bus.physics.scenes.empty import EmptyScene
 from sim_bus.physics.scenes.pick_place import PickPlaceScene
 
-SCENES: dict[str, type[Scene]] = {
-    cls.name: cls
-    for cls in (EmptyScene, PickPlaceScene, BulbScene, CylinderScene, BinScene)
-}
-
-__all__ = ["SCENES", "Scene"]
+__all__ = ["BinScene", "BulbScene", "CylinderScene", "EmptyScene", "PickPlaceScene", "Scene"]
