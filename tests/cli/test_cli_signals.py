@@ -25,6 +25,19 @@ def _spawn(*argv: str, stdout=subprocess.PIPE) -> subprocess.Popen:
                             stderr=subprocess.PIPE, text=True, env=env, cwd=ROOT)
 
 
+def _communicate(proc: subprocess.Popen, timeout: float = 30.0) -> tuple[str, str]:
+    """``proc.communicate(timeout)``; a process that does not end gets SIGUSR1 first (every
+    thread's stack to stderr, see ``wamctl.cli.main``) and the failure shows where it hangs."""
+    try:
+        return proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.send_signal(signal.SIGUSR1)
+        time.sleep(2.0)
+        proc.kill()
+        out, err = proc.communicate()
+        raise AssertionError(f"no exit within {timeout} s; its threads:\n{err[-6000:]}") from None
+
+
 def _wait_for_line(proc: subprocess.Popen, needle: str, timeout: float = 60.0) -> str:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
@@ -43,7 +56,7 @@ def test_signal_during_gravity_comp_stops_the_arm_and_summarises(sig):
         _wait_for_line(proc, "loop running")
         time.sleep(0.5)
         proc.send_signal(sig)
-        out, err = proc.communicate(timeout=30)
+        out, err = _communicate(proc)
     finally:
         proc.kill()
     assert proc.returncode == 130, err
@@ -58,7 +71,7 @@ def test_sigterm_during_a_hand_move_idles_the_hand():
     try:
         _wait_for_line(proc, "init running")
         proc.send_signal(signal.SIGTERM)
-        out, err = proc.communicate(timeout=30)
+        out, err = _communicate(proc)
     finally:
         proc.kill()
     assert proc.returncode == 130 and "Traceback" not in err
@@ -88,7 +101,7 @@ def test_signal_during_start_up(sig):
     try:
         _wait_for_start_up_handler(proc)  # the program runs; its imports and start-up follow
         proc.send_signal(sig)
-        out, err = proc.communicate(timeout=30)
+        out, err = _communicate(proc)
     finally:
         proc.kill()
     assert proc.returncode == 130, err
@@ -122,3 +135,19 @@ def test_closed_stdout_during_dump(captures):
     finally:
         proc.kill()
     assert proc.returncode == 141 and "Traceback" not in err and "Exception ignored" not in err
+
+
+@pytest.mark.skipif(not hasattr(signal, "SIGUSR1"), reason="needs SIGUSR1")
+def test_sigusr1_dumps_every_thread_and_the_command_goes_on():
+    proc = _spawn("gravity-comp", "--seconds", "0", *SIM)
+    try:
+        _wait_for_line(proc, "loop running")
+        proc.send_signal(signal.SIGUSR1)
+        _wait_for_line(proc, "most recent call first")  # faulthandler's header, per thread
+        assert proc.poll() is None  # still running
+        proc.send_signal(signal.SIGTERM)
+        out, err = _communicate(proc)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, err
+    assert "ticks" in out  # it ran on to its summary

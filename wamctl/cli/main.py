@@ -6,10 +6,15 @@ one line on stderr (JSON on stdout with ``--json``) and a documented exit code b
 :func:`wamctl.cli.common.run_command`: usage 2, robot/bus error 3, safety fault 4,
 interrupted (SIGINT or SIGTERM) 130, output closed 141. Anything outside the project's error
 tree is a bug and keeps its traceback.
+
+Run as the program, ``kill -USR1 PID`` writes every thread's Python stack to stderr and the
+command goes on (:mod:`faulthandler`): a command that seems to hang can be looked into
+without stopping it.
 """
 
 from __future__ import annotations
 
+import faulthandler
 import signal
 import sys
 
@@ -29,6 +34,8 @@ if _AS_PROGRAM:
         signal.signal(signal.SIGTERM, _early_signal)
     except ValueError:  # not the main thread
         pass
+    if hasattr(signal, "SIGUSR1") and sys.stderr is not None:
+        faulthandler.register(signal.SIGUSR1, all_threads=True, chain=False)
 
 try:
     import argparse
