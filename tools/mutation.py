@@ -78,6 +78,7 @@ MODULES: dict[str, tuple[list[str], list[str]]] = {
             "tests/learning/test_learning_io.py",
             "tests/learning/test_learning_io_v1.py",
             "tests/learning/test_skill_sigma_floor.py",
+            "tests/learning/test_skill_contract.py",
             # the kernel / GMM / IVM fits and the determinism check take 3-15 s each per run
             "-k",
             "not klr and not ivm and not gmm and not deterministic and not string_labels",
