@@ -428,3 +428,81 @@ def test_metadata_is_copied_not_shared(state):
     s = rebuild(state, metadata=meta)
     meta["operator"] = "bob"
     assert s.metadata_ == {"operator": "ada"}
+
+
+# ------------------------------------------------------------------ what a state may hold
+
+
+def test_unknown_parameters_of_any_key_type_are_named_in_a_stable_order(state):
+    with pytest.raises(LearningValueError, match=exact("params: unknown Skill parameter 5")):
+        rebuild(state, params={**state.params, 5: 1, "zz": 2})  # sorted as text: "5" < "zz"
+
+
+def test_bad_shared_features_are_named_as_such(state):
+    with pytest.raises(DemonstrationError, match=exact(
+            "shared_features: channel name '' must be a non-empty str")):
+        rebuild(state, shared_features=[("", None)])
+
+
+def test_a_one_column_channel_is_a_valid_layout_entry(state):
+    s = rebuild(state, layout=[*state.layout, ("gripper", 1)])
+    assert s.layout_[-1] == ("gripper", 1) and s.n_observation_ == 4
+
+
+def test_goals_of_mixed_label_types_are_listed_sorted_as_text(state):
+    with pytest.raises(LearningValueError, match=exact(
+            "goals: given for MPs [0, 1, 2, 3, 'x'], the skill's goal MPs are [0, 1, 2, 3]")):
+        rebuild(state, goals={**state.goals, "x": np.zeros(3)})
+
+
+def test_goals_given_as_integers_are_kept_as_floats(state):
+    s = rebuild(state, goals={k: [int(round(x)) for x in v] for k, v in state.goals.items()},
+                sigmas={k: [1] * len(v) for k, v in state.sigmas.items()})
+    for lab in s.goals_:
+        assert s.goals_[lab].dtype == np.float64 and s.sigmas_[lab].dtype == np.float64
+
+
+def _demos_with(extra=None, seed=5):
+    rng = np.random.default_rng(seed)
+    goals = {0: [0, 0, 0], 1: [1, 0, 0.5], 2: [1, 1, 0], 3: [0, 1, 0.5]}
+    return [sequence_demonstration([0, 1, 2, 3] if d % 2 else [0, 1, 3, 2], goals, rng,
+                                   noise=0.002, extra_channels=extra) for d in range(4)]
+
+
+def test_an_mp_on_some_columns_of_a_channel_round_trips():
+    """MP 0's task is columns 0 and 1 of ``position``: two task dimensions, not three."""
+    lib = MPLibrary([MovementPrimitive(0, task=[("position", (0, 1))]),
+                     *(MovementPrimitive(k, task="position") for k in (1, 2, 3))])
+    demos = _demos_with()
+    s = Skill(classifier="lr").fit(demos, lib)
+    assert s.goals_[0].shape == (2,) and s.goals_[1].shape == (3,)
+    again = Skill.from_fitted_state(s.fitted_state())
+    obs = s.observations(demos[1])
+    assert again.runner().run(obs) == s.runner().run(obs)
+
+
+def test_a_feature_only_mp_needs_no_task_channel_in_the_layout():
+    """MP 3 contributes no goal distance (``goal_distance=False``): its task channel "tool"
+    is in no demonstration and in no layout, and the skill still fits and rebuilds."""
+    lib = MPLibrary([*(MovementPrimitive(k, task="position") for k in (0, 1, 2)),
+                     MovementPrimitive(3, task="tool", features="position", goal_distance=False)])
+    demos = _demos_with()
+    s = Skill(classifier="lr").fit(demos, lib)
+    assert 3 not in s.goals_ and s.layout_ == [("position", 3)]
+    again = Skill.from_fitted_state(s.fitted_state())
+    assert again.layout_ == [("position", 3)]
+
+
+def test_observation_places_every_channel_at_its_offset():
+    def c2(labels, pos):
+        return pos[:, :2] * 2.0
+
+    def c1(labels, pos):
+        return pos[:, 0] * 3.0
+
+    lib = MPLibrary([MovementPrimitive(0, task="position", features=("c2", "c1")),
+                     *(MovementPrimitive(k, task="position") for k in (1, 2, 3))])
+    s = Skill(classifier="lr").fit(_demos_with({"c2": c2, "c1": c1}), lib)
+    assert s.layout_ == [("position", 3), ("c2", 2), ("c1", 1)]
+    np.testing.assert_array_equal(
+        s.observation({"c1": [9], "c2": [7, 8], "position": [1, 2, 3]}), [1, 2, 3, 7, 8, 9])
