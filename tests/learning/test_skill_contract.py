@@ -482,13 +482,15 @@ def test_an_mp_on_some_columns_of_a_channel_round_trips():
 
 
 def test_a_feature_only_mp_needs_no_task_channel_in_the_layout():
-    """MP 3 contributes no goal distance (``goal_distance=False``): its task channel "tool"
-    is in no demonstration and in no layout, and the skill still fits and rebuilds."""
-    lib = MPLibrary([*(MovementPrimitive(k, task="position") for k in (0, 1, 2)),
-                     MovementPrimitive(3, task="tool", features="position", goal_distance=False)])
+    """MP 1 contributes no goal distance (``goal_distance=False``): its task channel "tool"
+    is in no demonstration and in no layout, the MPs after it still get their goals, and the
+    skill fits and rebuilds."""
+    lib = MPLibrary([MovementPrimitive(0, task="position"),
+                     MovementPrimitive(1, task="tool", features="position", goal_distance=False),
+                     *(MovementPrimitive(k, task="position") for k in (2, 3))])
     demos = _demos_with()
     s = Skill(classifier="lr").fit(demos, lib)
-    assert 3 not in s.goals_ and s.layout_ == [("position", 3)]
+    assert sorted(s.goals_) == [0, 2, 3] and s.layout_ == [("position", 3)]
     again = Skill.from_fitted_state(s.fitted_state())
     assert again.layout_ == [("position", 3)]
 
@@ -506,3 +508,74 @@ def test_observation_places_every_channel_at_its_offset():
     assert s.layout_ == [("position", 3), ("c2", 2), ("c1", 1)]
     np.testing.assert_array_equal(
         s.observation({"c1": [9], "c2": [7, 8], "position": [1, 2, 3]}), [1, 2, 3, 7, 8, 9])
+
+
+def test_shared_features_are_named_as_such_at_fit(branching_demos, library):
+    with pytest.raises(DemonstrationError, match=exact(
+            "shared_features: channel name '' must be a non-empty str")):
+        Skill(shared_features=[("", None)]).fit(branching_demos, library)
+
+
+def test_a_channel_whose_width_changes_between_demonstrations_is_named():
+    def wide(labels, pos):
+        return pos[:, :2]
+
+    def narrow(labels, pos):
+        return pos[:, :1]
+
+    lib = MPLibrary([MovementPrimitive(0, task="position", features="extra"),
+                     *(MovementPrimitive(k, task="position") for k in (1, 2, 3))])
+    demos = _demos_with({"extra": wide})[:2] + _demos_with({"extra": narrow}, seed=6)[:1]
+    with pytest.raises(DemonstrationError, match=exact(
+            "channel 'extra' has 1 columns in demonstrations[2] but 2 in an earlier one")):
+        Skill(classifier="lr").fit(demos, lib)
+
+
+def test_the_runner_counts_its_switches_and_refuses_a_start_outside_the_graph(
+        fitted, branching_demos):
+    m = fitted.graph_.n_nodes
+    r = fitted.runner()
+    r.run(fitted.observations(branching_demos[0]))
+    assert r.n_switches == len(branching_demos[0].label_sequence()) - 1 == 3
+    for bad in (m, -1):
+        with pytest.raises(LearningValueError, match=exact(f"start_node {bad} outside 0..{m - 1}")):
+            fitted.runner(start_node=bad)
+    assert fitted.runner(start_node=m - 1).active_node == m - 1
+
+
+def test_the_initial_node_is_where_most_demonstrations_started(library):
+    """Two demonstrations start at MP 1, one at MP 0: the skill starts at MP 1's node, which
+    is not the lowest-numbered start node (so neither "the first" nor "any" would pass)."""
+    rng = np.random.default_rng(2)
+    goals = {0: [0, 0, 0], 1: [1, 0, 0.5], 2: [1, 1, 0], 3: [0, 1, 0.5]}
+    demos = [sequence_demonstration(seq, goals, rng, noise=0.002)
+             for seq in ([0, 1, 2, 3], [1, 2, 3], [1, 3, 2])]
+    s = Skill(classifier="lr").fit(demos, library)
+    nodes = s.graph_.nodes
+    starts = sorted({w[0] for w in s.graph_.walks})
+    assert [nodes[n] for n in starts] == [0, 1]  # MP 0's start node has the lower index
+    assert nodes[s.initial_node()] == 1
+
+
+def test_goal_method_attractor_fits_on_the_demonstrations_own_time(branching_demos, library):
+    """The attractor fit reads the samples' times: with the same samples at non-uniform times
+    (time warped, t -> t^1.3), the goals are those of ``fit_attractor_goals`` on the warped
+    times, and differ from a fit that assumes uniform sampling."""
+    from learning.demonstration import Demonstration
+    from learning.goals import fit_attractor_goals
+
+    warped = [Demonstration((d.time + 0.01) ** 1.3, {"position": d.channel("position")},
+                            d.labels) for d in branching_demos]
+    s = Skill(goal_method="attractor", classifier="lr").fit(warped, library)
+    for lab in (0, 1):
+        pieces, times = [], []
+        for d in warped:
+            for seg in d.segments():
+                if seg.label == lab:
+                    pieces.append(d.channel("position")[seg.slice])
+                    times.append(d.time[seg.slice])
+        np.testing.assert_allclose(s.goals_[lab], fit_attractor_goals(pieces, times),
+                                   rtol=0, atol=1e-12)
+    uniform = Skill(goal_method="attractor", classifier="lr").fit(branching_demos, library)
+    assert any(not np.allclose(s.goals_[lab], uniform.goals_[lab], rtol=0, atol=1e-6)
+               for lab in (0, 1, 2, 3))
