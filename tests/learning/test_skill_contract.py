@@ -579,3 +579,68 @@ def test_goal_method_attractor_fits_on_the_demonstrations_own_time(branching_dem
     uniform = Skill(goal_method="attractor", classifier="lr").fit(branching_demos, library)
     assert any(not np.allclose(s.goals_[lab], uniform.goals_[lab], rtol=0, atol=1e-6)
                for lab in (0, 1, 2, 3))
+
+
+def test_the_training_subsample_is_seeded_by_random_state(branching_demos, library):
+    def support(seed):
+        s = Skill(classifier="svm", max_samples_per_node=40, random_state=seed)
+        s.fit(branching_demos, library)
+        return [e.support_vectors_ for e in s.estimators_ if isinstance(e, SVC)]
+
+    a, b, c = support(0), support(0), support(1)
+    for x, y in zip(a, b, strict=True):
+        np.testing.assert_array_equal(x, y)
+    assert any(x.shape != z.shape or not np.array_equal(x, z) for x, z in zip(a, c, strict=True))
+
+
+def test_a_one_class_node_s_constant_classifier_knows_its_width():
+    from learning.transitions import decision_state
+
+    for n in (1, 5):
+        est = Skill()._fit_estimator(np.zeros((n, 3)), np.full(n, 2, dtype=np.intp))
+        dec = decision_state(est)
+        assert dec.kind == "constant" and dec.n_features == 3
+        assert [int(c) for c in dec.classes] == [2]
+
+
+def test_the_graph_option_picks_the_graph(branching_demos, library):
+    for kind in GRAPHS:
+        assert Skill(graph=kind, classifier="lr").fit(branching_demos, library).graph_.kind == kind
+
+
+def test_fold_false_keeps_the_repetitions_unfolded(library):
+    """0 1 0 1 2 3: folded, the repeated 0 1 is one loop (4 nodes); unfolded, six nodes."""
+    rng = np.random.default_rng(4)
+    goals = {0: [0, 0, 0], 1: [1, 0, 0.5], 2: [1, 1, 0], 3: [0, 1, 0.5]}
+    demos = [sequence_demonstration([0, 1, 0, 1, 2, 3], goals, rng, noise=0.002)
+             for _ in range(2)]
+    folded = Skill(classifier="lr").fit(demos, library)
+    unfolded = Skill(classifier="lr", fold=False).fit(demos, library)
+    assert folded.graph_.n_nodes < unfolded.graph_.n_nodes == 6
+
+
+def test_runner_decisions_equal_predict_with_feature_channels_and_column_subsets():
+    """Per node, the control thread's feature vector (goal distances first, then the feature
+    channels, some of them column subsets) feeds the same decision as ``predict`` on the
+    training table's columns, at every sample."""
+    def c2(labels, pos):
+        return np.stack([pos[:, 0] * 2.0, pos[:, 1] - pos[:, 2]], axis=1)
+
+    lib = MPLibrary([MovementPrimitive(0, task="position", features=[("c2", (1,))]),
+                     MovementPrimitive(1, task="position", features="c2"),
+                     *(MovementPrimitive(k, task="position") for k in (2, 3))])
+    demos = _demos_with({"c2": c2})
+    s = Skill(classifier="lr").fit(demos, lib)
+    demo = demos[1]
+    obs = s.observations(demo)
+    checked = 0
+    for n in range(s.graph_.n_nodes):
+        if s.estimators_[n] is None:
+            continue
+        expected = s.estimators_[n].predict(s.node_features(demo, n))
+        r = s.runner()
+        got = [r._fast[n].classes[r._fast[n].predict_one(r._rt[n].features(o))] for o in obs]
+        np.testing.assert_array_equal(got, expected)
+        checked += 1
+    assert checked >= 2
+    assert s.n_features_per_node_[0] == 2 + 1 + 2  # goal distances of 0 and 1, c2[1], c2
