@@ -644,3 +644,9 @@ def test_runner_decisions_equal_predict_with_feature_channels_and_column_subsets
         checked += 1
     assert checked >= 2
     assert s.n_features_per_node_[0] == 2 + 1 + 2  # goal distances of 0 and 1, c2[1], c2
+
+
+def test_random_state_reaches_every_classifier(branching_demos, library):
+    s = Skill(classifier="svm", random_state=7).fit(branching_demos, library)
+    svms = [e for e in s.estimators_ if isinstance(e, SVC)]
+    assert svms and {e.random_state for e in svms} == {7}
