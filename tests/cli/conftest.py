@@ -22,6 +22,17 @@ pytest.importorskip("sim_bus.server")
 SIM = ["--sim", "--lockstep", "--wake-settle", "0.08"]
 
 
+def as_from_a_terminal() -> None:
+    """``preexec_fn`` for a child that a test will Ctrl-C: SIGINT at its default, as a shell
+    in a terminal starts a program. A test run started in the background (``pytest &``, a
+    non-interactive ``nohup``) passes SIGINT on *ignored*, and a program rightly keeps an
+    ignored SIGINT ignored (``wamctl.cli.common.handle_signals``), so without this the test
+    would measure how it was launched, not the program."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @dataclass
 class Result:
     code: int

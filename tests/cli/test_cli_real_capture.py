@@ -13,6 +13,8 @@ import time
 
 import pytest
 
+from tests.cli.conftest import as_from_a_terminal
+
 pytestmark = [pytest.mark.remote, pytest.mark.timeout(180)]
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -39,7 +41,8 @@ def real_capture(tmp_path_factory):
         url = f"ws://127.0.0.1:{info['port']}/"
         logger = subprocess.Popen([sys.executable, "-m", "can.logger", "-i", "remote", "-c", url,
                                    "-f", path], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                  text=True, env=_env(), cwd=ROOT)
+                                  text=True, env=_env(), cwd=ROOT,
+                                  preexec_fn=as_from_a_terminal)  # it stops on SIGINT
         # can.logger prints "Connected to ..." once its bus is open: wait for that line, not
         # for a fixed time (a loaded machine takes longer than 2 s to import python-can)
         line = logger.stdout.readline()

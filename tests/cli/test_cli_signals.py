@@ -12,17 +12,18 @@ import time
 
 import pytest
 
-from tests.cli.conftest import SIM
+from tests.cli.conftest import SIM, as_from_a_terminal
 
 pytestmark = pytest.mark.timeout(120)
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
-def _spawn(*argv: str, stdout=subprocess.PIPE) -> subprocess.Popen:
+def _spawn(*argv: str, stdout=subprocess.PIPE, preexec_fn=as_from_a_terminal) -> subprocess.Popen:
     env = dict(os.environ, PYTHONPATH=ROOT + os.pathsep + os.environ.get("PYTHONPATH", ""))
     return subprocess.Popen([sys.executable, "-m", "wamctl", *argv], stdout=stdout,
-                            stderr=subprocess.PIPE, text=True, env=env, cwd=ROOT)
+                            stderr=subprocess.PIPE, text=True, env=env, cwd=ROOT,
+                            preexec_fn=preexec_fn)
 
 
 def _communicate(proc: subprocess.Popen, timeout: float = 30.0) -> tuple[str, str]:
@@ -151,3 +152,25 @@ def test_sigusr1_dumps_every_thread_and_the_command_goes_on():
         proc.kill()
     assert proc.returncode == 130, err
     assert "ticks" in out  # it ran on to its summary
+
+
+def _sigint_ignored() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def test_a_program_started_with_sigint_ignored_keeps_it_ignored():
+    """``nohup wamctl ... &``: Ctrl-C meant for the shell does not stop the arm's session;
+    SIGTERM still does, with the same clean stop."""
+    proc = _spawn("gravity-comp", "--seconds", "0", *SIM, preexec_fn=_sigint_ignored)
+    try:
+        _wait_for_line(proc, "loop running")
+        proc.send_signal(signal.SIGINT)
+        with pytest.raises(subprocess.TimeoutExpired):
+            proc.wait(timeout=1.0)  # still running: a lower bound on time, not an upper one
+        proc.send_signal(signal.SIGTERM)
+        out, err = _communicate(proc)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, err
+    final = [ln for ln in err.splitlines() if ln.strip()][-1]
+    assert "interrupted by SIGTERM" in final and "arm stopped" in final

@@ -479,3 +479,32 @@ def test_an_error_of_the_clean_stop_is_raised_by_join():
     bot = Idler(fail=OSError("idle failed"))
     with pytest.raises(OSError, match=r"^idle failed$"):
         LoopRunner(bot, [], Script()).run(ticks=2, timeout=30)
+
+
+class _SlowThread:
+    """A stand-in thread alive for ``n`` joins; records each join's timeout."""
+
+    def __init__(self, n: int):
+        self.n, self.timeouts = n, []
+
+    def is_alive(self) -> bool:
+        return len(self.timeouts) < self.n
+
+    def join(self, timeout=None):
+        self.timeouts.append(timeout)
+
+
+def test_joining_the_control_thread_wakes_every_slice_so_signals_are_handled(monkeypatch):
+    """The main thread never sleeps longer than SIGNAL_SLICE in one join (a signal whose
+    wake-up was lost is then handled within a slice), and a finite timeout is kept."""
+    from wamctl.control import loop
+
+    t = _SlowThread(25)
+    loop._join_waking(t, None)
+    assert len(t.timeouts) == 25 and set(t.timeouts) == {loop.SIGNAL_SLICE}
+    clock = iter(np.arange(0.0, 10.0, 0.04))  # each read 40 ms later
+    t = _SlowThread(1000)
+    monkeypatch.setattr(loop.time, "monotonic", lambda: float(next(clock)))
+    loop._join_waking(t, 0.25)
+    assert t.is_alive() and 0 < len(t.timeouts) < 10  # returned at its deadline, thread alive
+    assert all(0 < x <= loop.SIGNAL_SLICE for x in t.timeouts)

@@ -253,6 +253,28 @@ class _EngineView:
         return self._engine.stopped_safely
 
 
+#: The longest the main thread sleeps in one piece while it waits for the control thread.
+SIGNAL_SLICE = 0.1
+
+
+def _join_waking(t: threading.Thread, timeout: float | None) -> None:
+    """``t.join(timeout)`` in slices of :data:`SIGNAL_SLICE`, so the waiting (main) thread runs
+    Python's pending signal handlers at least that often. One unbroken ``join`` can sleep
+    through a signal: Python handles signals only in the main thread, between bytecodes, and a
+    signal that arrives while another handler runs (``kill -USR1``'s stack dump, whose handler
+    restarts the interrupted wait) never interrupts the wait itself, so Ctrl-C or SIGTERM would
+    go unhandled until the loop ended on its own."""
+    deadline = None if timeout is None else time.monotonic() + timeout
+    while t.is_alive():
+        if deadline is None:
+            t.join(SIGNAL_SLICE)
+            continue
+        remaining = deadline - time.monotonic()
+        if remaining <= 0:
+            return
+        t.join(min(SIGNAL_SLICE, remaining))
+
+
 class LoopRunner(_EngineView):
     """Runs the blocks at a fixed rate in a dedicated thread.
 
@@ -391,7 +413,7 @@ class LoopRunner(_EngineView):
         t = self._thread
         if t is not None:
             try:
-                t.join(timeout)
+                _join_waking(t, timeout)
             except KeyboardInterrupt:
                 self.stop()
                 t.join(2.0)
