@@ -22,7 +22,7 @@ from wamctl.robot import discover, wake
 
 mujoco = pytest.importorskip("mujoco")
 sim_server = pytest.importorskip("sim_bus.server")
-from sim_bus.physics import World, make_world  # noqa: E402
+from sim_bus.physics import make_world  # noqa: E402
 from sim_bus.physics import params as P  # noqa: E402
 
 _counter = itertools.count()

@@ -18,7 +18,7 @@ from sim_bus.human import (
     pick_place_task,
     tool_ik,
 )
-from sim_bus.physics import World, make_world
+from sim_bus.physics import make_world
 from wamctl.errors import ConfigurationError
 
 
